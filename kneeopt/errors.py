@@ -1,0 +1,56 @@
+"""Exception hierarchy of kneeopt.
+
+Every message names what was wrong (file, line, column or parameter) and what would fix it,
+so a user can act on it without reading the source. Catch :class:`KneeoptError` to handle all.
+"""
+
+from __future__ import annotations
+
+
+class KneeoptError(Exception):
+    """Base class of every error kneeopt raises on purpose."""
+
+
+class DataFileError(KneeoptError):
+    """A data file (CSV, .mot/.sto, JSON) is malformed: missing column, NaN, bad ordering.
+
+    Parameters
+    ----------
+    path : str or Path
+        The offending file.
+    problem : str
+        What is wrong.
+    fix : str
+        What the user should do.
+    line : int, optional
+        1-based line number in the file (header is line 1 for CSV).
+    column : str, optional
+        Column name.
+    """
+
+    def __init__(self, path, problem, fix, line=None, column=None):
+        where = str(path)
+        if line is not None:
+            where += f", line {line}"
+        if column is not None:
+            where += f", column '{column}'"
+        super().__init__(f"{where}: {problem}. Fix: {fix}")
+        self.path = str(path)
+        self.line = line
+        self.column = column
+
+
+class LegModelError(KneeoptError):
+    """A URDF is not a valid kneeopt leg (missing or misnamed joints, wrong axes, parse error)."""
+
+
+class CouplingRangeError(KneeoptError):
+    """Knee flexion outside the range of a coupling's data, with extrapolation off."""
+
+
+class LoadsError(KneeoptError):
+    """External loads inconsistent with the motion (time ranges, unknown body)."""
+
+
+class SpecimenError(KneeoptError):
+    """A specimen description (JSON) lacks a field or has an unphysical value."""

@@ -1,0 +1,248 @@
+"""Tables with unit-suffixed columns (``knee_flexion_deg``, ``fx_N``) and OpenSim .mot/.sto.
+
+Reading converts every column to SI and drops the unit suffix, so the rest of kneeopt sees
+``table["knee_flexion"]`` in radians. Errors name the file, the line and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from kneeopt.coordinates import is_translational
+from kneeopt.errors import DataFileError
+
+#: unit suffix -> factor to SI
+UNITS = {"deg": math.pi / 180.0, "rad": 1.0, "mm": 1e-3, "m": 1.0, "s": 1.0, "N": 1.0,
+         "Nm": 1.0, "kg": 1.0}
+
+
+def split_unit(column: str):
+    """Split ``'knee_ap_mm'`` into ``('knee_ap', 'mm')``; ``(column, None)`` without a suffix."""
+    base, _, unit = column.rpartition("_")
+    if base and unit in UNITS:
+        return base, unit
+    return column, None
+
+
+@dataclass(frozen=True)
+class Table:
+    """Columns of one file, in SI, keyed by base name (unit suffix removed).
+
+    Attributes
+    ----------
+    path : str
+        Source file, for error messages.
+    columns : dict[str, ndarray (N,)]
+        SI values.
+    headers : dict[str, str]
+        Base name -> column header as written in the file.
+    """
+
+    path: str
+    columns: dict
+    headers: dict = field(default_factory=dict)
+    line_of_row: tuple = ()
+
+    def __getitem__(self, name):
+        return self.columns[name]
+
+    def __contains__(self, name):
+        return name in self.columns
+
+    def __len__(self):
+        return len(next(iter(self.columns.values()))) if self.columns else 0
+
+    def header(self, name):
+        """Column header as written in the file (for error messages)."""
+        return self.headers.get(name, name)
+
+    def require(self, names, fix_hint=""):
+        """Raise :class:`DataFileError` naming the first of ``names`` that is missing."""
+        for n in names:
+            if n not in self.columns:
+                have = ", ".join(self.headers.values())
+                raise DataFileError(self.path, f"missing column for '{n}' (columns present: {have})",
+                                    fix_hint or f"add a column '{n}_<unit>' with the unit in its name",
+                                    column=n)
+
+    def check_increasing(self, name, what="values"):
+        """Raise :class:`DataFileError` at the first row where column ``name`` does not increase."""
+        x = self.columns[name]
+        bad = np.nonzero(np.diff(x) <= 0)[0]
+        if bad.size:
+            i = int(bad[0]) + 1
+            raise DataFileError(self.path, f"{what} must be strictly increasing but row {i + 1} "
+                                f"({x[i]:.6g}) does not exceed the row before ({x[i - 1]:.6g}, SI units)",
+                                "sort the rows and remove duplicates", line=self.line(i),
+                                column=self.header(name))
+
+    def line(self, row):
+        """File line (1-based) of data row ``row`` (0-based)."""
+        return self.line_of_row[row] if self.line_of_row else row + 2
+
+
+def _parse_rows(path, rows, first_line, headers):
+    data = np.empty((len(rows), len(headers)))
+    for i, row in enumerate(rows):
+        line = first_line + i
+        if len(row) != len(headers):
+            raise DataFileError(path, f"{len(row)} fields where the header has {len(headers)}",
+                                "give every row one value per column", line=line)
+        for j, cell in enumerate(row):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise DataFileError(path, f"'{cell}' is not a number", "write a decimal number",
+                                    line=line, column=headers[j]) from None
+            if not math.isfinite(v):
+                raise DataFileError(path, f"value is {cell.strip()} (not finite)",
+                                    "fill the gap (interpolate or drop the row); kneeopt does "
+                                    "not guess missing data", line=line, column=headers[j])
+            data[i, j] = v
+    return data
+
+
+def read_table(path) -> Table:
+    """Read a kneeopt CSV (unit-suffixed headers) or an OpenSim .mot/.sto into a :class:`Table`.
+
+    CSV: first line is the header; a column without a known unit suffix is kept as is.
+    .mot/.sto: the header block up to ``endheader``; ``inDegrees=yes`` means rotational
+    coordinates are in degrees; translational coordinates (``*_ap``, ``*_tx``, ...) in metres;
+    the ``time`` column is renamed ``time``.
+
+    Raises
+    ------
+    DataFileError
+        Unreadable file, ragged rows, a non-numeric or non-finite cell, duplicate columns.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataFileError(path, "file not found", "check the path")
+    if path.suffix.lower() in (".mot", ".sto"):
+        return _read_opensim(path)
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.reader(fh)]
+    # Skip blank lines and comment lines (starting with '#'); remember line numbers.
+    numbered = [(i + 1, r) for i, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]
+    if not numbered:
+        raise DataFileError(path, "file is empty", "write a header line and data rows")
+    header_line, header = numbered[0]
+    header = [h.strip() for h in header]
+    body = numbered[1:]
+    if not body:
+        raise DataFileError(path, "no data rows after the header", "add data rows", line=header_line)
+    data = np.empty((len(body), len(header)))
+    for k, (line, row) in enumerate(body):
+        data[k] = _parse_rows(path, [row], line, header)[0]
+    return _to_table(path, header, data, in_degrees=None, line_of_row=[ln for ln, _ in body])
+
+
+def _read_opensim(path):
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    in_degrees = None
+    end = None
+    for i, ln in enumerate(lines):
+        s = ln.strip()
+        if s.lower().startswith("indegrees"):
+            in_degrees = s.split("=", 1)[1].strip().lower() == "yes"
+        if s.lower() == "endheader":
+            end = i
+            break
+    if end is None:
+        raise DataFileError(path, "no 'endheader' line", "write an OpenSim header ending in 'endheader'")
+    if end + 1 >= len(lines):
+        raise DataFileError(path, "no column labels after 'endheader'", "add the labels line",
+                            line=end + 2)
+    header = lines[end + 1].split("\t") if "\t" in lines[end + 1] else lines[end + 1].split()
+    header = [h.strip() for h in header]
+    body = [(end + 3 + k, ln.split()) for k, ln in enumerate(lines[end + 2:]) if ln.strip()]
+    if not body:
+        raise DataFileError(path, "no data rows", "add data rows", line=end + 3)
+    data = np.empty((len(body), len(header)))
+    for k, (line, row) in enumerate(body):
+        data[k] = _parse_rows(path, [row], line, header)[0]
+    if in_degrees is None:
+        raise DataFileError(path, "header lacks 'inDegrees=yes|no'",
+                            "add 'inDegrees=yes' (or no) before 'endheader'")
+    return _to_table(path, header, data, in_degrees=in_degrees, line_of_row=[ln for ln, _ in body])
+
+
+def _to_table(path, header, data, in_degrees, line_of_row):
+    cols, heads = {}, {}
+    for j, h in enumerate(header):
+        if in_degrees is not None and h == "time":
+            base, unit = "time", "s"
+        else:
+            base, unit = split_unit(h)
+        if unit is not None:
+            factor = UNITS[unit]
+        elif in_degrees is not None and not is_translational(base) and base != "time":
+            factor = math.pi / 180.0 if in_degrees else 1.0
+        else:
+            factor = 1.0
+        if base in cols:
+            raise DataFileError(path, f"two columns for '{base}'", "keep one", column=h)
+        cols[base] = data[:, j] * factor
+        heads[base] = h
+    return Table(str(path), cols, heads, tuple(line_of_row))
+
+
+def write_csv_atomic(path, header, columns, overwrite=False, fmt="%.10g"):
+    """Write a CSV atomically: to a temporary file beside ``path``, then rename.
+
+    Parameters
+    ----------
+    path : str or Path
+    header : sequence of str
+        Column headers, units in the names.
+    columns : sequence of array (N,)
+        Values in the units the headers name.
+    overwrite : bool
+        If False (default) an existing file is never replaced: a :class:`FileExistsError`
+        says to choose a new path or pass ``overwrite``.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; kneeopt does not overwrite results. Fix: choose "
+                              "another --out directory or pass --force")
+    data = np.column_stack([np.asarray(c, float) for c in columns])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(",".join(header) + "\n")
+            np.savetxt(fh, data, delimiter=",", fmt=fmt)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def replace_atomic(path, write_fn, overwrite=False):
+    """Call ``write_fn(tmp_path)`` then rename the temporary file to ``path`` atomically.
+
+    Used for non-CSV outputs (PNG, URDF). Same overwrite rule as :func:`write_csv_atomic`.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; kneeopt does not overwrite results. Fix: choose "
+                              "another output path or pass --force")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write_fn(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

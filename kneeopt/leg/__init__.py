@@ -1,0 +1,1 @@
+"""The multibody leg: URDF model, knee coupling, motions, loads and inverse dynamics."""

@@ -1,0 +1,163 @@
+"""Inverse dynamics of the coupled leg: Pinocchio RNEA projected onto the independent coordinates.
+
+The configuration of all 21 single-axis joints follows from the independent coordinates
+(pelvis, hip, knee flexion θ) and the coupling: ``q = Φ(q_ind)``, ``q̇ = G q̇_ind``,
+``q̈ = G q̈_ind + (dG/dθ) θ̇²``, where ``G = ∂q/∂q_ind`` is identity on the independent
+coordinates and dq_dep/dθ in the knee-flexion column. RNEA gives the generalized forces
+``τ`` of all joints; by virtual work the generalized forces of the independent coordinates
+are ``τ_ind = Gᵀ τ``. This is the force OpenSim reports for a CustomJoint whose transform
+axes are functions of flexion: the flexion torque includes the work of the coupled
+translations and rotations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from kneeopt.leg.coupling import Coupling
+from kneeopt.leg.loads import Loads, check_loads_body
+from kneeopt.leg.model import Leg
+from kneeopt.leg.motion import Motion
+
+
+@dataclass(frozen=True)
+class CoupledState:
+    """Full joint-space state along a motion.
+
+    Attributes
+    ----------
+    q, v, a : ndarray (N, nv)
+        Configuration, velocity, acceleration of every joint (rad, m and derivatives).
+    G_flexion : ndarray (N, 11)
+        dq_dep/dθ: the knee-flexion column of G restricted to the dependent coordinates.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    G_flexion: np.ndarray
+
+
+def coupled_state(leg: Leg, coupling: Coupling, q_ind, qd_ind=None, qdd_ind=None) -> CoupledState:
+    """Expand independent coordinates (N, 10) into the full coupled state (vectorised).
+
+    ``qd_ind``, ``qdd_ind`` default to zero (statics).
+    """
+    q_ind = np.atleast_2d(np.asarray(q_ind, float))
+    qd_ind = np.zeros_like(q_ind) if qd_ind is None else np.atleast_2d(qd_ind)
+    qdd_ind = np.zeros_like(q_ind) if qdd_ind is None else np.atleast_2d(qdd_ind)
+    k = leg.independent.index("knee_flexion")
+    th, thd, thdd = q_ind[:, k], qd_ind[:, k], qdd_ind[:, k]
+    qd_dep, G, dG = coupling.evaluate(th)
+    n, nv = q_ind.shape[0], leg.model.nv
+    q, v, a = np.zeros((n, nv)), np.zeros((n, nv)), np.zeros((n, nv))
+    q[:, leg.ind_v], v[:, leg.ind_v], a[:, leg.ind_v] = q_ind, qd_ind, qdd_ind
+    q[:, leg.dep_v] = qd_dep
+    v[:, leg.dep_v] = G * thd[:, None]
+    a[:, leg.dep_v] = G * thdd[:, None] + dG * (thd ** 2)[:, None]
+    return CoupledState(q, v, a, G)
+
+
+def coupled_jacobian(leg: Leg, G_flexion) -> np.ndarray:
+    """G = ∂q/∂q_ind for one frame, shape (nv, 10), from dq_dep/dθ ``G_flexion`` (11,)."""
+    G = np.zeros((leg.model.nv, len(leg.independent)))
+    G[leg.ind_v, np.arange(len(leg.independent))] = 1.0
+    G[leg.dep_v, leg.independent.index("knee_flexion")] = G_flexion
+    return G
+
+
+def project(leg: Leg, tau_full, G_flexion):
+    """τ_ind = Gᵀ τ for every frame: (N, nv), (N, 11) -> (N, 10)."""
+    tau_full = np.atleast_2d(tau_full)
+    tau = tau_full[:, leg.ind_v].copy()
+    k = leg.independent.index("knee_flexion")
+    tau[:, k] += np.einsum("ni,ni->n", np.atleast_2d(G_flexion), tau_full[:, leg.dep_v])
+    return tau
+
+
+@dataclass(frozen=True)
+class InverseDynamicsResult:
+    """Generalized forces of the independent coordinates along a motion.
+
+    Attributes
+    ----------
+    time : ndarray (N,)
+        s.
+    names : tuple[str]
+        Independent coordinates, columns of ``tau``.
+    tau : ndarray (N, 10)
+        N·m for rotations, N for the pelvis translations; the force the joint actuator must
+        apply in the coordinate's positive sense.
+    tau_full : ndarray (N, nv)
+        RNEA generalized forces of every single-axis joint (before projection).
+    pelvis_wrench : ndarray (N, 6)
+        Residual wrench the ground must apply to the pelvis: force (N) then moment about the
+        pelvis origin (N·m), ground axes.
+    cutoff_hz : float or None
+        Low-pass cut-off applied to the motion.
+    """
+
+    time: np.ndarray
+    names: tuple
+    tau: np.ndarray
+    tau_full: np.ndarray
+    pelvis_wrench: np.ndarray
+    cutoff_hz: float | None
+
+    def column(self, name):
+        """Generalized force of coordinate ``name`` over time, shape (N,)."""
+        return self.tau[:, self.names.index(name)]
+
+
+def inverse_dynamics(leg: Leg, coupling: Coupling, motion: Motion, loads: Loads | None = None,
+                     data: pin.Data | None = None) -> InverseDynamicsResult:
+    """Coupled inverse dynamics of ``motion`` under gravity and optional external ``loads``.
+
+    Parameters
+    ----------
+    leg : Leg
+    coupling : Coupling
+    motion : Motion
+    loads : Loads, optional
+        Force/point/moment in ground on ``loads.body``; interpolated onto ``motion.time``.
+    data : pin.Data, optional
+        Workspace to reuse (one per thread).
+
+    Returns
+    -------
+    InverseDynamicsResult
+    """
+    model = leg.model
+    data = leg.create_data() if data is None else data
+    st = coupled_state(leg, coupling, motion.q, motion.qd, motion.qdd)
+    n = st.q.shape[0]
+    tau_full = np.empty((n, model.nv))
+    pelvis_j = leg.body_joint("pelvis")
+    wrench = np.empty((n, 6))
+    if loads is not None:
+        check_loads_body(loads, leg)
+        w0 = loads.wrench_at_origin(motion.time)
+        jid = leg.body_joint(loads.body)
+        fext = pin.StdVec_Force()
+        for _ in range(model.njoints):
+            fext.append(pin.Force.Zero())
+    for i in range(n):
+        if loads is not None:
+            # RNEA wants external forces in the local joint frame: place the joints first.
+            pin.forwardKinematics(model, data, st.q[i])
+            fext[jid] = data.oMi[jid].actInv(pin.Force(w0[i, :3], w0[i, 3:]))
+            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i], fext)
+        else:
+            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i])
+        # data.f[pelvis_j]: wrench the parent (ground chain) applies to the pelvis subtree,
+        # in the pelvis frame; rotate to ground axes, moment stays about the pelvis origin.
+        R = data.oMi[pelvis_j].rotation
+        f = data.f[pelvis_j]
+        wrench[i, :3] = R @ f.linear
+        wrench[i, 3:] = R @ f.angular
+    tau = project(leg, tau_full, st.G_flexion)
+    return InverseDynamicsResult(motion.time, leg.independent, tau, tau_full, wrench,
+                                 motion.cutoff_hz)

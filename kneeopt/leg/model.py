@@ -1,0 +1,172 @@
+"""URDF -> Pinocchio model of a kneeopt leg, with the checks that make it a kneeopt leg.
+
+:func:`load_leg` parses the file with yourdfpy (a second, independent URDF reader, so a file
+that only Pinocchio would accept is still rejected), checks the joint names, types, axes and
+chains against :mod:`kneeopt.leg.specimen`, and builds an immutable :class:`Leg`: the
+Pinocchio model plus the index bookkeeping of independent and coupled coordinates. Workspaces
+(``pin.Data``) are created separately with :meth:`Leg.create_data`, as in Pinocchio.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from kneeopt.coordinates import ALL, DEPENDENT, HIP, INDEPENDENT, KNEE, PATELLA, PELVIS
+from kneeopt.errors import LegModelError
+from kneeopt.leg.specimen import expected_axis
+
+#: Gravity in the ground frame (y up), m/s², as OpenSim models use.
+GRAVITY = np.array([0.0, -9.80665, 0.0])
+
+_FIX = "Fix: write the leg with `kneeopt write-urdf --specimen FILE.json --out FILE.urdf`"
+
+#: Expected chains (first parent, last child) of each group of joints.
+_CHAINS = ((PELVIS, "ground", "pelvis"), (HIP, "pelvis", "femur"), (KNEE, "femur", "tibia"),
+           (PATELLA, "femur", "patella"))
+
+
+@dataclass(frozen=True)
+class Leg:
+    """A kneeopt leg: immutable Pinocchio model and coordinate bookkeeping.
+
+    Attributes
+    ----------
+    model : pin.Model
+        Ground frame: x anterior, y up, z to the right. Gravity (0, -9.80665, 0) m/s².
+    side : {'right', 'left'}
+    path : str
+        URDF the model came from.
+    idx_v : dict[str, int]
+        Velocity index of each coordinate (all joints are 1-DoF, so ``idx_q == idx_v``).
+    independent : tuple[str]
+        Independent coordinates (pelvis, hip, knee flexion), in the order of ``ind_v``.
+    dependent : tuple[str]
+        Coupled coordinates, in the order of ``dep_v`` (the coupling file's column order).
+    ind_v, dep_v : ndarray of int
+        Their velocity indices.
+    """
+
+    model: pin.Model
+    side: str
+    path: str
+    idx_v: dict
+    independent: tuple
+    dependent: tuple
+    ind_v: np.ndarray
+    dep_v: np.ndarray
+
+    def create_data(self) -> pin.Data:
+        """A new Pinocchio workspace for this model."""
+        return self.model.createData()
+
+    def joint_id(self, name: str) -> int:
+        """Pinocchio joint id of coordinate ``name``."""
+        return self.model.getJointId(name)
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame id of a link (body) or fixed frame ``name``."""
+        if not self.model.existFrame(name):
+            raise LegModelError(f"{self.path}: no frame '{name}'. Frames: "
+                                f"{[f.name for f in self.model.frames]}")
+        return self.model.getFrameId(name)
+
+    def body_joint(self, body: str) -> int:
+        """Id of the joint that moves link ``body`` (e.g. 'tibia' -> knee_rotation)."""
+        return self.model.frames[self.frame_id(body)].parentJoint
+
+    def neutral(self) -> np.ndarray:
+        """Configuration with every coordinate zero, shape (nq,)."""
+        return np.zeros(self.model.nq)
+
+
+def _side_from(joints, path):
+    axis = joints["knee_adduction"].find("axis")
+    x = float(axis.get("xyz").split()[0]) if axis is not None else 0.0
+    if abs(abs(x) - 1.0) > 1e-9:
+        raise LegModelError(f"{path}: joint 'knee_adduction' must have axis ±x (got "
+                            f"{axis.get('xyz') if axis is not None else 'none'}). {_FIX}")
+    return "right" if x > 0 else "left"
+
+
+def check_urdf(path) -> str:
+    """Check that ``path`` is a kneeopt leg URDF; return its side ('right' or 'left').
+
+    Raises
+    ------
+    LegModelError
+        Parse errors (with line number), missing or misnamed joints, a joint of the wrong
+        type or axis, a chain that does not connect the expected links, or any joint the leg
+        does not know about with a degree of freedom.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LegModelError(f"{path}: file not found. Fix: check the path, or {_FIX[5:]}")
+    try:
+        import yourdfpy
+
+        yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
+    except ET.ParseError as e:
+        raise LegModelError(f"{path}, line {e.position[0]}: malformed XML ({e}). {_FIX}") from None
+    except Exception as e:  # yourdfpy raises assorted exception types on bad URDF
+        raise LegModelError(f"{path}: not a valid URDF ({type(e).__name__}: {e}). {_FIX}") from None
+    root = ET.parse(path).getroot()
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    missing = [n for n in ALL if n not in joints]
+    if missing:
+        raise LegModelError(f"{path}: missing joint(s) {missing}; a kneeopt leg has the joints "
+                            f"{list(ALL)}. {_FIX}")
+    side = _side_from(joints, path)
+    for n in ALL:
+        j = joints[n]
+        kind, axis = expected_axis(n, side)
+        if j.get("type") != kind:
+            raise LegModelError(f"{path}: joint '{n}' must be {kind}, not {j.get('type')}. {_FIX}")
+        a = j.find("axis")
+        got = np.array([float(v) for v in (a.get("xyz") if a is not None else "1 0 0").split()])
+        if got.shape != (3,) or not np.allclose(got, axis, atol=1e-9):
+            raise LegModelError(f"{path}: joint '{n}' of a {side} leg must have axis {axis}, "
+                                f"not {tuple(got)}. {_FIX}")
+    for names, first, last in _CHAINS:
+        parent = first
+        for i, n in enumerate(names):
+            jp = joints[n].find("parent").get("link")
+            if jp != parent:
+                raise LegModelError(f"{path}: joint '{n}' must have parent link '{parent}', not "
+                                    f"'{jp}' (chain {first} -> {last}). {_FIX}")
+            parent = joints[n].find("child").get("link")
+        if parent != last:
+            raise LegModelError(f"{path}: chain {names} must end at link '{last}', not "
+                                f"'{parent}'. {_FIX}")
+    extra = [n for n, j in joints.items() if n not in ALL and j.get("type") != "fixed"]
+    if extra:
+        raise LegModelError(f"{path}: joint(s) {extra} are not part of a kneeopt leg; only fixed "
+                            f"joints may be added. {_FIX}")
+    return side
+
+
+def load_leg(path) -> Leg:
+    """Load and check a kneeopt leg URDF; return a :class:`Leg`.
+
+    See :func:`check_urdf` for the checks. Gravity is set to :data:`GRAVITY` (ground y up).
+    """
+    side = check_urdf(path)
+    model = pin.buildModelFromUrdf(str(path))
+    model.gravity.linear = GRAVITY.copy()
+    idx_v = {}
+    for n in ALL:
+        jid = model.getJointId(n)
+        if model.nvs[jid] != 1:
+            raise LegModelError(f"{path}: joint '{n}' has {model.nvs[jid]} DoF, expected 1. {_FIX}")
+        idx_v[n] = model.idx_vs[jid]
+    if model.nq != model.nv or model.nv != len(ALL):
+        raise LegModelError(f"{path}: model has nq={model.nq}, nv={model.nv}; a kneeopt leg has "
+                            f"{len(ALL)} single-axis joints. {_FIX}")
+    return Leg(model=model, side=side, path=str(path), idx_v=idx_v,
+               independent=INDEPENDENT, dependent=DEPENDENT,
+               ind_v=np.array([idx_v[n] for n in INDEPENDENT]),
+               dep_v=np.array([idx_v[n] for n in DEPENDENT]))
