@@ -1,0 +1,29 @@
+# Two entry points do all setup on a fresh machine (Python 3.11, pip, make):
+#   make demo   creates .venv if missing, installs kneeopt, runs the main job on bundled data
+#   make test   same setup, then the whole test suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test bench clean-venv
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/kneeopt id --coupling squat --compare passive --out out/demo --force
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_inverse_dynamics.py
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,172 @@
+"""The ``kneeopt`` command: subcommands that call the library and nothing else."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from kneeopt import __version__
+from kneeopt.errors import KneeoptError
+
+
+def _leg(args):
+    from kneeopt import resources
+    from kneeopt.leg.model import load_leg
+
+    return load_leg(args.urdf or resources.leg_urdf(args.side))
+
+
+def _coupling(name, extrapolate):
+    from kneeopt import resources
+    from kneeopt.leg.coupling import read_coupling
+
+    return read_coupling(resources.coupling_path(name), extrapolate)
+
+
+def cmd_id(args):
+    """Inverse dynamics of a motion with a coupling and external loads."""
+    from kneeopt import resources
+    from kneeopt.leg.inverse_dynamics import inverse_dynamics
+    from kneeopt.leg.loads import read_loads
+    from kneeopt.leg.motion import read_motion
+    from kneeopt.reports.inverse_dynamics_report import write_inverse_dynamics
+
+    leg = _leg(args)
+    coupling = _coupling(args.coupling, args.extrapolate)
+    motion_path = args.motion or resources.data_file("squat_motion.csv")
+    if args.loads is not None:
+        loads_path = args.loads
+    elif args.motion is None:
+        loads_path = resources.data_file("squat_loads.csv")
+    else:
+        loads_path = None
+    motion = read_motion(motion_path, args.cutoff)
+    loads = read_loads(loads_path, args.load_body) if loads_path and loads_path != "none" else None
+    result = inverse_dynamics(leg, coupling, motion, loads)
+    compare = None
+    if args.compare:
+        compare = (args.compare, inverse_dynamics(leg, _coupling(args.compare, args.extrapolate),
+                                                  motion, loads))
+    inputs = {"urdf": leg.path, "coupling": args.coupling, "motion": str(motion_path),
+              "loads": str(loads_path) if loads is not None else None,
+              "kneeopt_version": __version__}
+    info = write_inverse_dynamics(args.out, result, motion, inputs, compare, args.force)
+    print(f"wrote {Path(args.out) / 'torques.csv'} ({info['frames']} frames); knee flexion torque "
+          f"{info['knee_flexion_torque_min_Nm']:.1f} to {info['knee_flexion_torque_max_Nm']:.1f} N·m")
+    if compare:
+        print(f"RMS knee torque difference {args.coupling} vs {args.compare}: "
+              f"{info['knee_torque_rms_difference_Nm']:.3f} N·m")
+
+
+def cmd_write_urdf(args):
+    """Write a leg URDF from a specimen description."""
+    from kneeopt.io.tables import replace_atomic
+    from kneeopt.leg.model import load_leg
+    from kneeopt.leg.specimen import load_specimen, mirror_specimen, specimen_to_urdf
+
+    spec = load_specimen(args.specimen)
+    if args.side and args.side != spec["side"]:
+        spec = mirror_specimen(spec)
+    text = specimen_to_urdf(spec)
+
+    def write(tmp):
+        Path(tmp).write_text(text)
+        load_leg(tmp)  # the file we hand over must pass our own checks
+
+    replace_atomic(args.out, write, args.force)
+    print(f"wrote {args.out} ({spec['side']} leg)")
+
+
+def cmd_make_data(args):
+    """Regenerate the bundled couplings and squat from their published sources and models."""
+    import numpy as np
+
+    from kneeopt.io.tables import write_csv_atomic
+    from kneeopt.leg.coupling import coupling_table
+    from kneeopt.leg.loads import loads_table
+    from kneeopt.leg.motion import motion_table
+    from kneeopt.leg.published_couplings import passive_coupling, squat_from_passive
+    from kneeopt.leg.squat import parametric_squat
+
+    out = Path(args.out)
+    leg = _leg(args)
+    passive = passive_coupling(side=leg.side)
+    squat = squat_from_passive(passive)
+    grid = np.degrees(passive.flexion)
+    motion, loads = parametric_squat(leg, squat)
+    files = {"coupling_passive.csv": coupling_table(passive, grid),
+             "coupling_squat.csv": coupling_table(squat, grid),
+             "squat_motion.csv": motion_table(motion), "squat_loads.csv": loads_table(loads)}
+    for name in files:
+        if (out / name).exists() and not args.force:
+            raise FileExistsError(f"{out / name} exists. Fix: choose another --out or pass --force")
+    for name, (header, cols) in files.items():
+        write_csv_atomic(out / name, header, cols, overwrite=args.force)
+        print(f"wrote {out / name}")
+
+
+def build_parser():
+    """The argparse parser of the ``kneeopt`` command."""
+    p = argparse.ArgumentParser(prog="kneeopt", description="Knee biomechanics: coupled leg "
+                                "inverse dynamics and the tools around it.")
+    p.add_argument("--version", action="version", version=f"kneeopt {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def leg_args(s):
+        s.add_argument("--urdf", help="leg URDF (default: the bundled leg of --side)")
+        s.add_argument("--side", choices=("right", "left"), default="right",
+                       help="bundled leg to use when --urdf is not given (default right)")
+
+    s = sub.add_parser("id", help="inverse dynamics of a motion (default: the bundled squat)",
+                       description="Coupled inverse dynamics: writes DIR/torques.csv, "
+                       "DIR/residuals.csv, DIR/run.json and DIR/knee_torque.png.")
+    leg_args(s)
+    s.add_argument("--coupling", default="squat",
+                   help="passive, squat (bundled) or a coupling CSV/.mot path (default squat)")
+    s.add_argument("--compare", help="a second coupling to overlay and compare (RMS)")
+    s.add_argument("--motion", help="motion CSV or .mot (default: bundled squat)")
+    s.add_argument("--loads", help="loads CSV; 'none' for no external load (default: bundled "
+                   "squat loads when --motion is not given, else none)")
+    s.add_argument("--load-body", default="tibia", help="body the loads act on (default tibia)")
+    s.add_argument("--cutoff", type=float, help="low-pass cut-off (Hz) for the motion before "
+                   "differentiation (zero-phase Butterworth); default none")
+    s.add_argument("--extrapolate", choices=("error", "linear"), default="error",
+                   help="flexion outside the coupling's range: error (default) or linear")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    s.set_defaults(func=cmd_id)
+
+    s = sub.add_parser("write-urdf", help="write a leg URDF from a specimen description",
+                       description="Write a kneeopt leg URDF from a specimen JSON (segment "
+                       "masses, centres of mass, inertias, joint centres); --side mirrors it.")
+    s.add_argument("--specimen", required=True, help="specimen JSON (see data/specimen_generic.json)")
+    s.add_argument("--side", choices=("right", "left"), help="mirror to this side if needed")
+    s.add_argument("--out", required=True, help="URDF file to write")
+    s.add_argument("--force", action="store_true", help="overwrite an existing file")
+    s.set_defaults(func=cmd_write_urdf)
+
+    s = sub.add_parser("make-data", help="regenerate the bundled couplings and squat",
+                       description="Write coupling_passive.csv (Walker 1988 + Rajagopal 2016), "
+                       "coupling_squat.csv (derived), squat_motion.csv and squat_loads.csv "
+                       "(parametric quasi-static squat) into --out.")
+    leg_args(s)
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--force", action="store_true", help="overwrite existing files")
+    s.set_defaults(func=cmd_make_data)
+    return p
+
+
+def main(argv=None):
+    """Entry point; returns the exit status (2 for a kneeopt error, with its message)."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (KneeoptError, FileExistsError, FileNotFoundError) as e:
+        print(f"kneeopt {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Reports: the files and figures each study writes (the only layer, with cli, that plots)."""
