@@ -78,8 +78,10 @@ class Table:
         bad = np.nonzero(np.diff(x) <= 0)[0]
         if bad.size:
             i = int(bad[0]) + 1
-            raise DataFileError(self.path, f"{what} must be strictly increasing but row {i + 1} "
-                                f"({x[i]:.6g}) does not exceed the row before ({x[i - 1]:.6g}, SI units)",
+            unit = split_unit(self.header(name))[1]
+            f = UNITS[unit] if unit else 1.0
+            raise DataFileError(self.path, f"{what} must be strictly increasing, but {x[i] / f:.6g} "
+                                f"does not exceed {x[i - 1] / f:.6g} on the line before",
                                 "sort the rows and remove duplicates", line=self.line(i),
                                 column=self.header(name))
 

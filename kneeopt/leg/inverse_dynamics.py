@@ -112,6 +112,61 @@ class InverseDynamicsResult:
         return self.tau[:, self.names.index(name)]
 
 
+def generalized_forces(leg: Leg, coupling: Coupling, q_ind, qd_ind=None, qdd_ind=None,
+                       wrench=None, body="tibia", data: pin.Data | None = None):
+    """Coupled inverse dynamics on arrays: the core of :func:`inverse_dynamics`.
+
+    Parameters
+    ----------
+    q_ind, qd_ind, qdd_ind : array (N, 10)
+        Independent coordinates and derivatives (SI), :data:`INDEPENDENT` order; rates default
+        to zero.
+    wrench : array (N, 6), optional
+        External wrench on ``body`` about the ground origin, ground axes: [f (N); m (N·m)].
+    body : str
+        Link the wrench acts on.
+    data : pin.Data, optional
+        Workspace to reuse.
+
+    Returns
+    -------
+    tau : ndarray (N, 10)
+        Gᵀ τ, generalized forces of the independent coordinates.
+    tau_full : ndarray (N, nv)
+        RNEA generalized forces of every joint.
+    pelvis_wrench : ndarray (N, 6)
+        Residual wrench on the pelvis (ground axes, about the pelvis origin).
+    """
+    model = leg.model
+    data = leg.create_data() if data is None else data
+    st = coupled_state(leg, coupling, q_ind, qd_ind, qdd_ind)
+    n = st.q.shape[0]
+    tau_full = np.empty((n, model.nv))
+    pelvis_j = leg.body_joint("pelvis")
+    residual = np.empty((n, 6))
+    if wrench is not None:
+        wrench = np.atleast_2d(np.asarray(wrench, float))
+        jid = leg.body_joint(body)
+        fext = pin.StdVec_Force()
+        for _ in range(model.njoints):
+            fext.append(pin.Force.Zero())
+    for i in range(n):
+        if wrench is not None:
+            # RNEA wants external forces in the local joint frame: place the joints first.
+            pin.forwardKinematics(model, data, st.q[i])
+            fext[jid] = data.oMi[jid].actInv(pin.Force(wrench[i, :3], wrench[i, 3:]))
+            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i], fext)
+        else:
+            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i])
+        # data.f[pelvis_j]: wrench the parent (ground chain) applies to the pelvis subtree,
+        # in the pelvis frame; rotate to ground axes, moment stays about the pelvis origin.
+        R = data.oMi[pelvis_j].rotation
+        f = data.f[pelvis_j]
+        residual[i, :3] = R @ f.linear
+        residual[i, 3:] = R @ f.angular
+    return project(leg, tau_full, st.G_flexion), tau_full, residual
+
+
 def inverse_dynamics(leg: Leg, coupling: Coupling, motion: Motion, loads: Loads | None = None,
                      data: pin.Data | None = None) -> InverseDynamicsResult:
     """Coupled inverse dynamics of ``motion`` under gravity and optional external ``loads``.
@@ -130,34 +185,11 @@ def inverse_dynamics(leg: Leg, coupling: Coupling, motion: Motion, loads: Loads 
     -------
     InverseDynamicsResult
     """
-    model = leg.model
-    data = leg.create_data() if data is None else data
-    st = coupled_state(leg, coupling, motion.q, motion.qd, motion.qdd)
-    n = st.q.shape[0]
-    tau_full = np.empty((n, model.nv))
-    pelvis_j = leg.body_joint("pelvis")
-    wrench = np.empty((n, 6))
+    wrench, body = None, "tibia"
     if loads is not None:
         check_loads_body(loads, leg)
-        w0 = loads.wrench_at_origin(motion.time)
-        jid = leg.body_joint(loads.body)
-        fext = pin.StdVec_Force()
-        for _ in range(model.njoints):
-            fext.append(pin.Force.Zero())
-    for i in range(n):
-        if loads is not None:
-            # RNEA wants external forces in the local joint frame: place the joints first.
-            pin.forwardKinematics(model, data, st.q[i])
-            fext[jid] = data.oMi[jid].actInv(pin.Force(w0[i, :3], w0[i, 3:]))
-            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i], fext)
-        else:
-            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i])
-        # data.f[pelvis_j]: wrench the parent (ground chain) applies to the pelvis subtree,
-        # in the pelvis frame; rotate to ground axes, moment stays about the pelvis origin.
-        R = data.oMi[pelvis_j].rotation
-        f = data.f[pelvis_j]
-        wrench[i, :3] = R @ f.linear
-        wrench[i, 3:] = R @ f.angular
-    tau = project(leg, tau_full, st.G_flexion)
-    return InverseDynamicsResult(motion.time, leg.independent, tau, tau_full, wrench,
+        wrench, body = loads.wrench_at_origin(motion.time), loads.body
+    tau, tau_full, residual = generalized_forces(leg, coupling, motion.q, motion.qd, motion.qdd,
+                                                 wrench, body, data)
+    return InverseDynamicsResult(motion.time, leg.independent, tau, tau_full, residual,
                                  motion.cutoff_hz)
