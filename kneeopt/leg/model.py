@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+import yourdfpy
 
 from kneeopt.coordinates import ALL, DEPENDENT, HIP, INDEPENDENT, KNEE, PATELLA, PELVIS
 from kneeopt.errors import LegModelError
@@ -107,14 +108,17 @@ def check_urdf(path) -> str:
     if not path.is_file():
         raise LegModelError(f"{path}: file not found. Fix: check the path, or {_FIX[5:]}")
     try:
-        import yourdfpy
-
-        yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
+        root = ET.parse(path).getroot()
     except ET.ParseError as e:
-        raise LegModelError(f"{path}, line {e.position[0]}: malformed XML ({e}). {_FIX}") from None
+        raise LegModelError(f"{path}, line {e.position[0]}, column {e.position[1]}: malformed XML "
+                            f"({e}). {_FIX}") from None
+    try:
+        # A second, independent URDF reader: a file only Pinocchio would accept is rejected.
+        robot = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
     except Exception as e:  # yourdfpy raises assorted exception types on bad URDF
         raise LegModelError(f"{path}: not a valid URDF ({type(e).__name__}: {e}). {_FIX}") from None
-    root = ET.parse(path).getroot()
+    if robot is None or robot.robot is None:
+        raise LegModelError(f"{path}: yourdfpy could not read a robot from the file. {_FIX}")
     joints = {j.get("name"): j for j in root.findall("joint")}
     missing = [n for n in ALL if n not in joints]
     if missing:

@@ -1,0 +1,125 @@
+"""The kneeopt command: defaults run the bundled squat; bad input gives a clear error and
+writes nothing."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from kneeopt import resources
+from kneeopt.cli import main
+from kneeopt.io.tables import read_table
+
+
+def test_version_and_help():
+    for args in (["--version"], ["--help"], ["id", "--help"], ["write-urdf", "--help"],
+                 ["make-data", "--help"]):
+        r = subprocess.run([sys.executable, "-m", "kneeopt.cli", *args], capture_output=True,
+                           text=True)
+        assert r.returncode == 0 and r.stdout, args
+    assert "kneeopt 0.1.0" in subprocess.run([sys.executable, "-m", "kneeopt.cli", "--version"],
+                                             capture_output=True, text=True).stdout
+
+
+def test_id_defaults_write_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["id", "--out", str(out), "--compare", "passive"]) == 0
+    t = read_table(out / "torques.csv")
+    assert {"knee_flexion", "hip_flexion", "pelvis_ty"} <= set(t.columns)
+    assert open(out / "torques.csv").readline().startswith("time_s,pelvis_tx_N,")
+    assert (out / "knee_torque.png").stat().st_size > 10_000
+    info = json.loads((out / "run.json").read_text())
+    assert info["knee_torque_rms_difference_Nm"] > 0
+    # Never overwrite: a second run into the same folder is refused.
+    assert main(["id", "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+def _motion_rows():
+    return resources.data_file("squat_motion.csv").read_text().splitlines()
+
+
+@pytest.mark.parametrize("case,pattern", [
+    ("nan", r"motion\.csv, line 6, column 'hip_flexion_deg'.*not finite"),
+    ("missing", r"motion\.csv.*missing column for 'knee_flexion'.*knee_flexion_deg"),
+    ("range", r"flexion 130 deg is outside.*\[0, 120\].*--extrapolate linear"),
+    ("time", r"loads cover 0-2 s but the motion runs 0-4 s"),
+])
+def test_bad_input_clear_error_and_no_output(tmp_path, capsys, case, pattern):
+    rows = _motion_rows()
+    header = rows[0].split(",")
+    loads = resources.data_file("squat_loads.csv")
+    if case == "nan":
+        cells = rows[5].split(",")
+        cells[header.index("hip_flexion_deg")] = "NaN"
+        rows[5] = ",".join(cells)
+    elif case == "missing":
+        k = header.index("knee_flexion_deg")
+        rows = [",".join(c for j, c in enumerate(r.split(",")) if j != k) for r in rows]
+    elif case == "range":
+        cells = rows[100].split(",")
+        cells[header.index("knee_flexion_deg")] = "130"
+        rows[100] = ",".join(cells)
+    elif case == "time":
+        lrows = loads.read_text().splitlines()
+        short = [r for r in lrows[1:] if float(r.split(",")[0]) <= 2.0]
+        loads = tmp_path / "loads.csv"
+        loads.write_text("\n".join([lrows[0]] + short))
+    motion = tmp_path / "motion.csv"
+    motion.write_text("\n".join(rows))
+    out = tmp_path / "out"
+    code = main(["id", "--motion", str(motion), "--loads", str(loads), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert re_search(pattern, err), err
+    assert not out.exists()
+
+
+def re_search(pattern, text):
+    import re
+
+    return re.search(pattern, text, flags=re.S) is not None
+
+
+def test_opensim_mot_motion_accepted(tmp_path):
+    """A .mot with the same base names (degrees, inDegrees=yes) gives the same torques."""
+    t = read_table(resources.data_file("squat_motion.csv"))
+    names = ["knee_flexion", "hip_flexion", "pelvis_tilt", "pelvis_tx", "pelvis_ty", "pelvis_tz"]
+    lines = ["squat", "version=1", f"nRows={len(t)}", f"nColumns={len(names) + 1}",
+             "inDegrees=yes", "endheader", "\t".join(["time"] + names)]
+    for i in range(len(t)):
+        vals = [t["time"][i]] + [np.degrees(t[n][i]) if not n.startswith("pelvis_t") or
+                                 n == "pelvis_tilt" else t[n][i] for n in names]
+        lines.append("\t".join(f"{v:.12g}" for v in vals))
+    mot = tmp_path / "squat.mot"
+    mot.write_text("\n".join(lines) + "\n")
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["id", "--out", str(a)]) == 0
+    assert main(["id", "--motion", str(mot), "--loads", str(resources.data_file("squat_loads.csv")),
+                 "--out", str(b)]) == 0
+    ta, tb = read_table(a / "torques.csv"), read_table(b / "torques.csv")
+    assert np.allclose(ta["knee_flexion"], tb["knee_flexion"], atol=1e-6)
+
+
+def test_write_urdf_from_specimen(tmp_path):
+    out = tmp_path / "left.urdf"
+    assert main(["write-urdf", "--specimen", str(resources.data_file("specimen_generic.json")),
+                 "--side", "left", "--out", str(out)]) == 0
+    assert out.read_text() == resources.leg_urdf("left").read_text()
+
+
+def test_make_data_reproduces_bundled_files(tmp_path):
+    assert main(["make-data", "--out", str(tmp_path)]) == 0
+    for name in ("coupling_passive.csv", "coupling_squat.csv", "squat_motion.csv",
+                 "squat_loads.csv"):
+        a, b = read_table(tmp_path / name), read_table(resources.data_file(name))
+        for k in a.columns:
+            assert np.allclose(a[k], b[k], rtol=1e-9, atol=1e-12), (name, k)
+
+
+def test_lowpass_cutoff_recorded(tmp_path):
+    out = tmp_path / "f"
+    assert main(["id", "--cutoff", "6", "--out", str(out)]) == 0
+    assert json.loads((out / "run.json").read_text())["lowpass_cutoff_hz"] == 6.0
