@@ -129,7 +129,16 @@ def test_residual_obeys_newton_in_statics(leg, passive):
     wrench = np.hstack([F, np.cross(p, F)])
     _, _, res = generalized_forces(leg, passive, q, wrench=wrench)
     mass = sum(i.mass for i in leg.model.inertias)
-    assert np.allclose(res[:, :3] + F + mass * np.array([0, -9.80665, 0]), 0, atol=1e-9)
+    weight = mass * np.array([0, -9.80665, 0])
+    assert np.allclose(res[:, :3] + F + weight, 0, atol=1e-9)
+    # Moments about the pelvis origin balance too (residual, load, weight at the COM).
+    st = coupled_state(leg, passive, q)
+    d = leg.create_data()
+    for i, qq in enumerate(st.q):
+        com = pin.centerOfMass(leg.model, d, qq)
+        o = d.oMi[leg.body_joint("pelvis")].translation
+        total = res[i, 3:] + np.cross(p[i] - o, F[i]) + np.cross(com - o, weight)
+        assert np.allclose(total, 0, atol=1e-9)
 
 
 def _bundled_squat():

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from kneeopt.frames import rot_x, rot_z
 from kneeopt.leg.coupling import Coupling
 from kneeopt.leg.loads import Loads, check_loads_body
 from kneeopt.leg.model import Leg
@@ -112,6 +113,26 @@ class InverseDynamicsResult:
         return self.tau[:, self.names.index(name)]
 
 
+def pelvis_residual(leg: Leg, q, tau_full):
+    """Residual wrench on the pelvis from the pelvis joints' generalized forces (vectorised).
+
+    The three pelvis translations act along the ground axes, so their forces are the residual
+    force in ground. The rotations (tilt about ground z, list about the tilted x, rotation
+    about the tilted-and-listed y) sit at the pelvis origin, so their torques are the moment
+    about that origin projected on those axes: ``τ_rot = Aᵀ M``, solved for ``M``. Returns
+    (N, 6): force (N) then moment about the pelvis origin (N·m), ground axes. Singular only
+    at pelvis list = ±90°.
+    """
+    iv = [leg.idx_v[n] for n in ("pelvis_tx", "pelvis_ty", "pelvis_tz")]
+    ir = [leg.idx_v[n] for n in ("pelvis_tilt", "pelvis_list", "pelvis_rotation")]
+    tilt, lst = q[:, leg.idx_v["pelvis_tilt"]], q[:, leg.idx_v["pelvis_list"]]
+    Rt = rot_z(tilt)
+    A = np.stack([np.broadcast_to([0.0, 0.0, 1.0], (len(q), 3)), Rt[:, :, 0],
+                  (Rt @ rot_x(lst))[:, :, 1]], -1)  # columns: joint axes in ground
+    M = np.linalg.solve(np.swapaxes(A, 1, 2), tau_full[:, ir][:, :, None])[:, :, 0]
+    return np.hstack([tau_full[:, iv], M])
+
+
 def generalized_forces(leg: Leg, coupling: Coupling, q_ind, qd_ind=None, qdd_ind=None,
                        wrench=None, body="tibia", data: pin.Data | None = None):
     """Coupled inverse dynamics on arrays: the core of :func:`inverse_dynamics`.
@@ -142,28 +163,22 @@ def generalized_forces(leg: Leg, coupling: Coupling, q_ind, qd_ind=None, qdd_ind
     st = coupled_state(leg, coupling, q_ind, qd_ind, qdd_ind)
     n = st.q.shape[0]
     tau_full = np.empty((n, model.nv))
-    pelvis_j = leg.body_joint("pelvis")
-    residual = np.empty((n, 6))
-    if wrench is not None:
+    if wrench is None:
+        for i in range(n):
+            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i])
+    else:
         wrench = np.atleast_2d(np.asarray(wrench, float))
         jid = leg.body_joint(body)
         fext = pin.StdVec_Force()
         for _ in range(model.njoints):
             fext.append(pin.Force.Zero())
-    for i in range(n):
-        if wrench is not None:
+        oMi = data.oMi
+        for i in range(n):
             # RNEA wants external forces in the local joint frame: place the joints first.
             pin.forwardKinematics(model, data, st.q[i])
-            fext[jid] = data.oMi[jid].actInv(pin.Force(wrench[i, :3], wrench[i, 3:]))
+            fext[jid] = oMi[jid].actInv(pin.Force(wrench[i]))
             tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i], fext)
-        else:
-            tau_full[i] = pin.rnea(model, data, st.q[i], st.v[i], st.a[i])
-        # data.f[pelvis_j]: wrench the parent (ground chain) applies to the pelvis subtree,
-        # in the pelvis frame; rotate to ground axes, moment stays about the pelvis origin.
-        R = data.oMi[pelvis_j].rotation
-        f = data.f[pelvis_j]
-        residual[i, :3] = R @ f.linear
-        residual[i, 3:] = R @ f.angular
+    residual = pelvis_residual(leg, st.q, tau_full)
     return project(leg, tau_full, st.G_flexion), tau_full, residual
 
 
