@@ -45,6 +45,6 @@ def file_unit(name: str) -> str:
 
     Pelvis translations are whole-body positions and stay in metres (``pelvis_ty_m``).
     """
-    if name.startswith("pelvis_t"):
+    if name in PELVIS[:3]:
         return "m"
     return "mm" if is_translational(name) else "deg"
