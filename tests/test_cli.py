@@ -123,3 +123,43 @@ def test_lowpass_cutoff_recorded(tmp_path):
     out = tmp_path / "f"
     assert main(["id", "--cutoff", "6", "--out", str(out)]) == 0
     assert json.loads((out / "run.json").read_text())["lowpass_cutoff_hz"] == 6.0
+
+
+def test_bad_coupling_file_via_cli_writes_nothing(tmp_path, capsys):
+    rows = resources.coupling_path("passive").read_text().splitlines()
+    rows[3], rows[4] = rows[4], rows[3]
+    bad = tmp_path / "coupling.csv"
+    bad.write_text("\n".join(rows))
+    out = tmp_path / "out"
+    assert main(["id", "--coupling", str(bad), "--out", str(out)]) == 2
+    assert re_search(r"coupling\.csv, line 5, column 'knee_flexion_deg'.*strictly increasing",
+                     capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_coupling_as_opensim_sto(tmp_path):
+    """A coupling given as .sto (radians, metres) evaluates like the CSV it came from."""
+    from kneeopt.leg.coupling import read_coupling
+
+    c = read_coupling(resources.coupling_path("squat"))
+    lines = ["coupling", "inDegrees=no", "endheader", "\t".join(["knee_flexion", *c.names])]
+    for x, row in zip(c.flexion, c.values):
+        lines.append("\t".join(f"{v:.17g}" for v in (x, *row)))
+    sto = tmp_path / "squat.sto"
+    sto.write_text("\n".join(lines) + "\n")
+    c2 = read_coupling(sto)
+    th = np.radians(np.linspace(7, 94, 50))
+    assert np.allclose(c2.q(th), c.q(th), atol=1e-12)
+
+
+def test_loads_on_another_body(tmp_path):
+    """--load-body femur: the same ground force moved to the femur changes the knee torque."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["id", "--out", str(a)]) == 0
+    assert main(["id", "--load-body", "femur", "--motion",
+                 str(resources.data_file("squat_motion.csv")), "--loads",
+                 str(resources.data_file("squat_loads.csv")), "--out", str(b)]) == 0
+    ka = read_table(a / "torques.csv")["knee_flexion"]
+    kb = read_table(b / "torques.csv")["knee_flexion"]
+    assert np.abs(ka - kb).max() > 10.0
+    assert main(["id", "--load-body", "foot", "--out", str(tmp_path / "c")]) == 2
