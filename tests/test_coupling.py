@@ -76,3 +76,11 @@ def test_bad_coupling_files(passive, tmp_path):
     p = _write(tmp_path / "order.csv", "\n".join(rows))
     with pytest.raises(DataFileError, match=r"line 5, column .knee_flexion_deg.*strictly increasing, but 10 does not exceed 15"):
         read_coupling(p)
+
+
+def test_column_without_unit_is_an_error(passive, tmp_path):
+    rows = open(passive.source).read().splitlines()
+    rows[0] = rows[0].replace("knee_ap_mm", "knee_ap")
+    p = _write(tmp_path / "nounit.csv", "\n".join(rows))
+    with pytest.raises(DataFileError, match=r"column 'knee_ap' has no unit.*knee_ap_mm"):
+        read_coupling(p)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kneeopt.coordinates import is_translational
+from kneeopt.coordinates import ALL, file_unit, is_translational
 from kneeopt.errors import DataFileError
 
 #: unit suffix -> factor to SI
@@ -63,15 +63,6 @@ class Table:
         """Column header as written in the file (for error messages)."""
         return self.headers.get(name, name)
 
-    def require(self, names, fix_hint=""):
-        """Raise :class:`DataFileError` naming the first of ``names`` that is missing."""
-        for n in names:
-            if n not in self.columns:
-                have = ", ".join(self.headers.values())
-                raise DataFileError(self.path, f"missing column for '{n}' (columns present: {have})",
-                                    fix_hint or f"add a column '{n}_<unit>' with the unit in its name",
-                                    column=n)
-
     def check_increasing(self, name, what="values"):
         """Raise :class:`DataFileError` at the first row where column ``name`` does not increase."""
         x = self.columns[name]
@@ -90,10 +81,10 @@ class Table:
         return self.line_of_row[row] if self.line_of_row else row + 2
 
 
-def _parse_rows(path, rows, first_line, headers):
-    data = np.empty((len(rows), len(headers)))
-    for i, row in enumerate(rows):
-        line = first_line + i
+def _parse_rows(path, numbered_rows, headers):
+    """Floats of ``[(line, cells), ...]``; errors name the line and column of a bad cell."""
+    data = np.empty((len(numbered_rows), len(headers)))
+    for i, (line, row) in enumerate(numbered_rows):
         if len(row) != len(headers):
             raise DataFileError(path, f"{len(row)} fields where the header has {len(headers)}",
                                 "give every row one value per column", line=line)
@@ -140,9 +131,7 @@ def read_table(path) -> Table:
     body = numbered[1:]
     if not body:
         raise DataFileError(path, "no data rows after the header", "add data rows", line=header_line)
-    data = np.empty((len(body), len(header)))
-    for k, (line, row) in enumerate(body):
-        data[k] = _parse_rows(path, [row], line, header)[0]
+    data = _parse_rows(path, body, header)
     return _to_table(path, header, data, in_degrees=None, line_of_row=[ln for ln, _ in body])
 
 
@@ -168,9 +157,7 @@ def _read_opensim(path):
     body = [(end + 3 + k, ln.split()) for k, ln in enumerate(lines[end + 2:]) if ln.strip()]
     if not body:
         raise DataFileError(path, "no data rows", "add data rows", line=end + 3)
-    data = np.empty((len(body), len(header)))
-    for k, (line, row) in enumerate(body):
-        data[k] = _parse_rows(path, [row], line, header)[0]
+    data = _parse_rows(path, body, header)
     if in_degrees is None:
         raise DataFileError(path, "header lacks 'inDegrees=yes|no'",
                             "add 'inDegrees=yes' (or no) before 'endheader'")
@@ -184,6 +171,10 @@ def _to_table(path, header, data, in_degrees, line_of_row):
             base, unit = "time", "s"
         else:
             base, unit = split_unit(h)
+        if unit is None and in_degrees is None and (base in ALL or base == "time"):
+            raise DataFileError(path, f"column '{h}' has no unit in its name",
+                                f"name it with its unit, e.g. '{h}_{'s' if base == 'time' else file_unit(base)}'",
+                                column=h)
         if unit is not None:
             factor = UNITS[unit]
         elif in_degrees is not None and not is_translational(base) and base != "time":

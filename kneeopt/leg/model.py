@@ -106,7 +106,8 @@ def check_urdf(path) -> str:
     """
     path = Path(path)
     if not path.is_file():
-        raise LegModelError(f"{path}: file not found. Fix: check the path, or {_FIX[5:]}")
+        raise LegModelError(f"{path}: file not found. Fix: check the path; a new leg can be "
+                            "written with `kneeopt write-urdf`")
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
