@@ -163,3 +163,15 @@ def test_loads_on_another_body(tmp_path):
     kb = read_table(b / "torques.csv")["knee_flexion"]
     assert np.abs(ka - kb).max() > 10.0
     assert main(["id", "--load-body", "foot", "--out", str(tmp_path / "c")]) == 2
+
+
+def test_linear_extrapolation_option(tmp_path):
+    rows = _motion_rows()
+    header = rows[0].split(",")
+    cells = rows[200].split(",")
+    cells[header.index("knee_flexion_deg")] = "125"
+    rows[200] = ",".join(cells)
+    motion = tmp_path / "motion.csv"
+    motion.write_text("\n".join(rows))
+    assert main(["id", "--motion", str(motion), "--extrapolate", "linear",
+                 "--out", str(tmp_path / "o")]) == 0
