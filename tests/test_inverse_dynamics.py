@@ -174,3 +174,16 @@ def test_mirror_leg_gives_same_torques(leg, leg_left, squat_coupling):
     l = inverse_dynamics(leg_left, squat_coupling, m2, l2)
     for n in ("knee_flexion", "hip_flexion", "hip_adduction", "hip_rotation"):
         assert np.allclose(r.column(n), l.column(n), atol=1e-9), n
+
+
+def test_coupled_jacobian_matches_finite_differences(leg, wild_coupling):
+    from kneeopt.leg.inverse_dynamics import coupled_jacobian
+
+    q = _ind(1, knee_flexion=0.7, hip_flexion=0.3)
+    G = coupled_jacobian(leg, coupled_state(leg, wild_coupling, q).G_flexion[0])
+    h = 1e-6
+    for j in range(len(INDEPENDENT)):
+        e = np.zeros(len(INDEPENDENT))
+        e[j] = h
+        dq = (coupled_state(leg, wild_coupling, q + e).q - coupled_state(leg, wild_coupling, q - e).q)
+        assert np.allclose(dq[0] / (2 * h), G[:, j], atol=1e-7)
