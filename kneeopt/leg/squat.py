@@ -23,11 +23,12 @@ import numpy as np
 import pinocchio as pin
 from scipy.interpolate import make_interp_spline
 
+from kneeopt.coordinates import INDEPENDENT
 from kneeopt.leg.coupling import Coupling
 from kneeopt.leg.inverse_dynamics import coupled_state
 from kneeopt.leg.loads import Loads
 from kneeopt.leg.model import GRAVITY, Leg
-from kneeopt.leg.motion import Motion, motion_from_arrays
+from kneeopt.leg.motion import motion_from_arrays
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,10 @@ def parametric_squat(leg: Leg, coupling: Coupling, par: SquatParameters = SquatP
     coords = {"knee_flexion": th, "hip_flexion": hip, "pelvis_tilt": tilt}
     # Ankle position with the pelvis origin at the ground origin; then translate the pelvis
     # so that the ankle stays at a fixed point on the floor.
-    m0 = motion_from_arrays(t, coords)
-    st = coupled_state(leg, coupling, m0.q)
+    q0 = np.zeros((n, len(INDEPENDENT)))
+    for name, values in coords.items():
+        q0[:, INDEPENDENT.index(name)] = values
+    st = coupled_state(leg, coupling, q0)
     model, data = leg.model, leg.create_data()
     fa = leg.frame_id("tibia_ankle")
     ankle = np.empty((n, 3))
