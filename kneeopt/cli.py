@@ -82,7 +82,7 @@ def cmd_make_data(args):
     """Regenerate the bundled couplings and squat from their published sources and models."""
     import numpy as np
 
-    from kneeopt.io.tables import write_csv_atomic
+    from kneeopt.io.tables import refuse_existing, write_csv_atomic
     from kneeopt.leg.coupling import coupling_table
     from kneeopt.leg.loads import loads_table
     from kneeopt.leg.motion import motion_table
@@ -98,9 +98,7 @@ def cmd_make_data(args):
     files = {"coupling_passive.csv": coupling_table(passive, grid),
              "coupling_squat.csv": coupling_table(squat, grid),
              "squat_motion.csv": motion_table(motion), "squat_loads.csv": loads_table(loads)}
-    for name in files:
-        if (out / name).exists() and not args.force:
-            raise FileExistsError(f"{out / name} exists. Fix: choose another --out or pass --force")
+    refuse_existing([out / name for name in files], args.force)
     for name, (header, cols) in files.items():
         write_csv_atomic(out / name, header, cols, overwrite=args.force)
         print(f"wrote {out / name}")

@@ -188,6 +188,20 @@ def _to_table(path, header, data, in_degrees, line_of_row):
     return Table(str(path), cols, heads, tuple(line_of_row))
 
 
+def refuse_existing(paths, overwrite=False):
+    """Raise :class:`FileExistsError` for the first of ``paths`` that exists, unless ``overwrite``.
+
+    Called on every output of a command before anything is written, so a refused run leaves
+    the output folder as it was.
+    """
+    if overwrite:
+        return
+    for p in map(Path, paths):
+        if p.exists():
+            raise FileExistsError(f"{p} exists; kneeopt does not overwrite results. Fix: choose "
+                                  "another output path (--out) or pass --force")
+
+
 def write_csv_atomic(path, header, columns, overwrite=False, fmt="%.10g"):
     """Write a CSV atomically: to a temporary file beside ``path``, then rename.
 
@@ -203,9 +217,7 @@ def write_csv_atomic(path, header, columns, overwrite=False, fmt="%.10g"):
         says to choose a new path or pass ``overwrite``.
     """
     path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; kneeopt does not overwrite results. Fix: choose "
-                              "another --out directory or pass --force")
+    refuse_existing([path], overwrite)
     data = np.column_stack([np.asarray(c, float) for c in columns])
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
@@ -226,9 +238,7 @@ def replace_atomic(path, write_fn, overwrite=False):
     Used for non-CSV outputs (PNG, URDF). Same overwrite rule as :func:`write_csv_atomic`.
     """
     path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; kneeopt does not overwrite results. Fix: choose "
-                              "another output path or pass --force")
+    refuse_existing([path], overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)

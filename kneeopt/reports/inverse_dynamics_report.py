@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from kneeopt.coordinates import is_translational
-from kneeopt.io.tables import replace_atomic, write_csv_atomic
+from kneeopt.io.tables import refuse_existing, replace_atomic, write_csv_atomic
 
 
 def torque_table(result):
@@ -62,11 +62,7 @@ def write_inverse_dynamics(out_dir, result, motion, inputs, compare=None, overwr
     the RMS difference to run.json. Returns the dict written to run.json."""
     out = Path(out_dir)
     targets = [out / n for n in ("torques.csv", "residuals.csv", "run.json", "knee_torque.png")]
-    if not overwrite:
-        for p in targets:
-            if p.exists():
-                raise FileExistsError(f"{p} exists; kneeopt does not overwrite results. Fix: "
-                                      "choose another --out directory or pass --force")
+    refuse_existing(targets, overwrite)
     out.mkdir(parents=True, exist_ok=True)
     write_csv_atomic(targets[0], *torque_table(result), overwrite=overwrite)
     write_csv_atomic(targets[1], *residual_table(result), overwrite=overwrite)
