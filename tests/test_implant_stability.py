@@ -19,11 +19,11 @@ def _drawer(design, flexion_deg, force, compression=667.0):
     tibial origin's anterior displacement along the seated tibia (m) and the state."""
     th = math.radians(flexion_deg)
     base = solve_implant(design, th, compression, {})
+    st = solve_implant(design, th, compression, {}, anterior_force=force, start=base.q)
     R0, p0 = joint_transform(*base.q)
-    st = solve_implant(design, th, compression, {}, anterior_force=force, start=base.q,
-                       axes=(R0[:, 1], R0[:, 0]))
     _, p = joint_transform(*st.q)
-    return (R0.T @ (p - p0))[0], st, base
+    assert st.u[2] == pytest.approx((R0.T @ (p - p0))[0], abs=1e-12)   # the test frame's AP
+    return st.u[2], st, base
 
 
 @pytest.mark.parametrize("force", [50.0, 100.0])
@@ -37,7 +37,7 @@ def test_single_radius_drawer_is_a_ball_in_socket(force):
     delta = math.sqrt(math.hypot(667.0, force) / 2 / CONTACT_STIFFNESS)
     assert a == pytest.approx((0.105 - 0.041 + delta) * math.sin(alpha), rel=2e-4)
     assert abs(st.q[1]) < 1e-9 and abs(st.q[2] - base.q[2]) < 1e-9     # symmetric: no VV, IE
-    assert np.abs(st.reaction[1:]).max() < 1e-6                        # all free: balanced
+    assert np.abs(st.reaction).max() < 1e-6                            # all free: balanced
 
 
 def test_conforming_pair_barely_moves_under_a_drawer():
@@ -64,15 +64,13 @@ def test_higher_conformity_resists_more():
             if kind != "CR":
                 continue
             base = solve_implant(d, th, 667.0, {})
-            R0, _ = joint_transform(*base.q)
-            axes = (R0[:, 1], R0[:, 0])
-            g0, ap0, ml0 = base.q[2], base.q[3], base.q[5]
-            ie = solve_implant(d, th, 667.0, {"knee_rotation": g0 + math.radians(2), "knee_ap": ap0,
-                                              "knee_ml": ml0}, start=base.q, axes=axes)
-            ap = solve_implant(d, th, 667.0, {"knee_rotation": g0, "knee_ap": ap0 + 1e-3,
-                                              "knee_ml": ml0}, start=base.q, axes=axes)
-            assert abs(ie.reaction[1]) < 1e-6 and abs(ie.reaction[4]) < 1e-6
-            react[name] = (ie.reaction[2], ap.reaction[3])
+            g0 = base.q[2]
+            ie = solve_implant(d, th, 667.0, {"rotation": g0 + math.radians(2), "ap": 0.0,
+                                              "ml": 0.0}, start=base.q)
+            ap = solve_implant(d, th, 667.0, {"rotation": g0, "ap": 1e-3, "ml": 0.0},
+                               start=base.q)
+            assert abs(ie.reaction[0]) < 1e-6 and abs(ie.reaction[3]) < 1e-6
+            react[name] = (ie.reaction[1], ap.reaction[2])
         for h in [n for n in react if n.startswith("high")]:
             for lo in [n for n in react if n.startswith("low")]:
                 assert react[h][0] > react[lo][0] > 0 and react[h][1] > react[lo][1] > 0, (h, lo)
@@ -88,6 +86,9 @@ def test_dislocation_is_reported():
     _, st, _ = _drawer(d, 30.0, 400.0)
     assert st.dislocated
     assert solve_implant(d, math.radians(30), 0.0, {}, anterior_force=100.0).dislocated
+    with pytest.raises(ImplantEquilibriumError, match="at flexion 30.0 deg, compression 667 N"
+                                                      ".*overcloses by 500.*through the insert"):
+        solve_implant(d, math.radians(30), 667.0, {"si": 0.5})   # tibia 0.5 m up
     with pytest.raises(ImplantEquilibriumError, match="no equilibrium at flexion 30.0 deg, "
-                                                      "compression 667 N.*AP force 0 N"):
-        solve_implant(d, math.radians(30), 667.0, {"knee_si": 0.5})   # tibia 0.5 m up
+                                                      "compression 0 N.*IE torque 3 N·m"):
+        solve_implant(d, math.radians(30), 0.0, {"ap": 0.0, "ml": 0.0}, internal_torque=3.0)

@@ -42,17 +42,68 @@ def arc_centres(c: Condyle) -> np.ndarray:
     return np.array(out)
 
 
+def insert_zones(c: Condyle):
+    """The insert spine's circular pieces in its sagittal plane (S_t x, y): a list of
+    (centre (2,), spine radius ρ = R − r_i) for the dish and, if it has lips, the anterior and
+    posterior lips (tangent to the dish at ±``dish_half_angle`` from the dwell, seen from the
+    dish centre; each lip's centre lies on the common normal)."""
+    D = c.dwell[:2]
+    Oi = D + np.array([0.0, c.insert_sagittal_radius])
+    rho = c.insert_sagittal_radius - c.insert_coronal_radius
+    zones = [(Oi, rho)]
+    if c.dish_half_angle < np.pi and c.insert_lip_radius > c.insert_sagittal_radius:
+        for s in (1.0, -1.0):                                # anterior, posterior
+            m = np.array([s * np.sin(c.dish_half_angle), -np.cos(c.dish_half_angle)])
+            zones.append((Oi - (c.insert_lip_radius - c.insert_sagittal_radius) * m,
+                          c.insert_lip_radius - c.insert_coronal_radius))
+    return zones
+
+
 def overclosure_symbolic(c: Condyle, R, p):
     """Overclosure (m), contact point (S_t) and unit normal (S_t, from the insert into the
     femur) of condyle ``c`` for the pose ``(R, p)`` of S_t in S_f (CasADi expressions or
-    numbers). Negative overclosure is the gap."""
+    numbers). Negative overclosure is the gap.
+
+    With lips (:func:`insert_zones`), a femoral spine point's depth is taken against the
+    piece of the insert spine whose angular zone it lies in (the zones are bounded by the
+    common normals, which pass through both centres). The candidates are, for each femoral arc
+    and each insert piece, the arc point farthest from that piece's centre; each is scored by
+    its true depth and the deepest kept. Where the deepest point sits exactly on a zone
+    boundary this can underestimate the depth slightly (it is exact within a zone).
+    """
     import casadi as ca
 
     centres = arc_centres(c)
-    Ri, ri, rc = c.insert_sagittal_radius, c.insert_coronal_radius, c.coronal_radius
+    ri, rc = c.insert_coronal_radius, c.coronal_radius
     D = c.dwell
-    Oi = D + np.array([0.0, Ri, 0.0])
-    Of = ca.mtimes(R, ca.DM(Oi)) + p                       # insert centre in S_f
+    zones = insert_zones(c)
+    Oi = zones[0][0]
+    half = c.dish_half_angle
+
+    def depth(Qt):
+        """Signed depth of spine point Qt (S_t) against its zone, with contact point and
+        normal."""
+        rel = Qt[:2] - ca.DM(Oi)
+        psi = ca.atan2(rel[0], -rel[1])
+        out = None
+        for j, (Oj, rho) in enumerate(zones):
+            w = Qt[:2] - ca.DM(Oj)
+            s = ca.norm_2(w)
+            N = ca.vertcat(ca.DM(Oj) + rho * w / s, D[2])     # nearest insert-spine point
+            m = Qt - N
+            dist = ca.norm_2(m)
+            # The dish is the lower side of the insert tube (s > ρ). A spine point nearer to
+            # the centre than the insert's spine is above the dish in free space: a gap, so
+            # its distance counts negative there.
+            d = ca.if_else(s >= rho, dist, -dist) - (ri - rc)
+            cand = (d, N + ri * m / dist, -m / dist)
+            if out is None:
+                out = cand
+            else:
+                inside = psi > half if j == 1 else psi < -half
+                out = tuple(ca.if_else(inside, a, b) for a, b in zip(cand, out))
+        return out
+
     best = None
     for k, (lo, hi, Rk) in enumerate(c.arcs):
         if k == 0:
@@ -60,31 +111,20 @@ def overclosure_symbolic(c: Condyle, R, p):
             # hyperextension or with the femur displaced posteriorly on the insert).
             lo = lo - ANTERIOR_EXTENSION
         Ck = ca.DM(centres[k])
-        v = Ck - Of
-        # The spine point farthest from O_i in the femoral sagittal plane: normal n(φ) = v̂.
-        phi = ca.atan2(-v[0], -v[1])
-        phi = ca.fmin(ca.fmax(phi, lo), hi)
-        n = ca.vertcat(-ca.sin(phi), -ca.cos(phi), 0)
-        Q = Ck + (Rk - rc) * n                                # spine point, S_f
-        Qt = ca.mtimes(R.T, Q - p)                            # in S_t
-        w = Qt[:2] - ca.DM(Oi[:2])
-        s = ca.norm_2(w)
-        u = w / s
-        N = ca.vertcat(ca.DM(Oi[:2]) + (Ri - ri) * u, D[2])   # nearest insert-spine point
-        m = Qt - N
-        dist = ca.norm_2(m)
-        # The dish is the lower side of the insert tube (s > R_i − r_i). A spine point nearer
-        # to O_i than the insert's spine is above the dish in free space: a gap, so its
-        # distance counts negative there.
-        delta = ca.if_else(s >= Ri - ri, dist, -dist) - (ri - rc)
-        # The deepest point lies beyond the insert surface along m; the surface normal there,
-        # into the femur (the direction the insert pushes it), is −m̂.
-        cand = (delta, N + ri * m / dist, -m / dist)
-        if best is None:
-            best = cand
-        else:
-            take = cand[0] > best[0]
-            best = tuple(ca.if_else(take, a, b) for a, b in zip(cand, best))
+        for Oj, _ in zones:
+            Of = ca.mtimes(R, ca.DM(np.r_[Oj, D[2]])) + p      # zone centre in S_f
+            v = Ck - Of
+            # The spine point farthest from the centre in the femoral sagittal plane.
+            phi = ca.atan2(-v[0], -v[1])
+            phi = ca.fmin(ca.fmax(phi, lo), hi)
+            n = ca.vertcat(-ca.sin(phi), -ca.cos(phi), 0)
+            Q = Ck + (Rk - rc) * n                            # spine point, S_f
+            cand = depth(ca.mtimes(R.T, Q - p))               # in S_t
+            if best is None:
+                best = cand
+            else:
+                take = cand[0] > best[0]
+                best = tuple(ca.if_else(take, a, b) for a, b in zip(cand, best))
     return best
 
 

@@ -54,6 +54,12 @@ class Condyle:
     distal_point : ndarray (3,)
         The condyle's most distal point at full extension in S_f, m (where the first arc
         starts; each later arc continues tangentially).
+    insert_lip_radius : float
+        Sagittal radius of the insert beyond its dish (anterior and posterior lips, tangent to
+        the dish), m; equal to ``insert_sagittal_radius`` for a single-radius insert.
+    dish_half_angle : float
+        Half the angle (rad, seen from the dish's centre of curvature) the dish radius covers
+        about the dwell point before the lips start; π for a single-radius insert.
     """
 
     arcs: np.ndarray
@@ -62,6 +68,12 @@ class Condyle:
     insert_coronal_radius: float
     dwell: np.ndarray
     distal_point: np.ndarray
+    insert_lip_radius: float = None
+    dish_half_angle: float = np.pi
+
+    def __post_init__(self):
+        if self.insert_lip_radius is None:
+            object.__setattr__(self, "insert_lip_radius", self.insert_sagittal_radius)
 
     def sagittal_radius(self, flexion) -> np.ndarray:
         """Femoral sagittal radius (m) of the part of the condyle on the dwell point at
@@ -164,6 +176,13 @@ class ImplantDesign:
                     f"{a[:, 2].max() * 1e3:g} mm: the insert would be more convex than the condyle "
                     "it must hold (touching it at its rims). Fix: an insert radius >= every "
                     "femoral sagittal radius")
+            if not (c.insert_lip_radius >= c.insert_sagittal_radius
+                    and 0 < c.dish_half_angle <= np.pi):
+                raise ImplantError(
+                    f"{where}, {side} condyle: insert lip radius {c.insert_lip_radius * 1e3:g} mm "
+                    f"with dish half-angle {np.degrees(c.dish_half_angle):g} deg. Fix: a lip at "
+                    "least as flat as the dish (radius >= insert_sagittal_radius_mm) and a "
+                    "half-angle in (0, 180] deg")
             if c.insert_coronal_radius < c.coronal_radius:
                 raise ImplantError(
                     f"{where}, {side} condyle: insert coronal radius "
@@ -190,7 +209,9 @@ def _condyle(d, where):
                        float(d["insert_sagittal_radius_mm"]) * 1e-3,
                        float(d["insert_coronal_radius_mm"]) * 1e-3,
                        np.array(d["dwell_mm"], float) * 1e-3,
-                       np.array(d["distal_point_mm"], float) * 1e-3)
+                       np.array(d["distal_point_mm"], float) * 1e-3,
+                       float(d.get("insert_lip_radius_mm", d["insert_sagittal_radius_mm"])) * 1e-3,
+                       np.radians(float(d.get("insert_dish_half_angle_deg", 180.0))))
     except (KeyError, TypeError, ValueError) as e:
         raise ImplantError(f"{where}: malformed condyle ({e}). Fix: give sagittal_arcs_deg_mm, "
                            "coronal_radius_mm, insert_sagittal_radius_mm, "

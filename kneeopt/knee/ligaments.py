@@ -69,6 +69,19 @@ def fibre_force_symbolic(strain, stiffness, epsilon_l=EPSILON_L):
     return ca.if_else(strain <= 0, 0, ca.if_else(strain <= 2 * epsilon_l, toe, linear))
 
 
+def fibre_energy_symbolic(strain, stiffness, rest_length, epsilon_l=EPSILON_L):
+    """Strain energy (J) of Eqn 2.1: L₀ ∫₀^ε F dε (CasADi expression or numbers), so that its
+    derivative with respect to the fibre length is the tension. For potential-based solvers
+    (the implant equilibrium); zero in compression, continuous with its first two derivatives
+    wherever F and dF/dε are."""
+    import casadi as ca
+
+    toe = stiffness * strain**3 / (12 * epsilon_l)
+    linear = stiffness * (2 * epsilon_l**2 / 3 + ((strain - epsilon_l) ** 2 - epsilon_l**2) / 2)
+    return rest_length * ca.if_else(strain <= 0, 0,
+                                    ca.if_else(strain <= 2 * epsilon_l, toe, linear))
+
+
 _LAW = {}
 
 

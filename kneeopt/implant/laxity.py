@@ -1,0 +1,143 @@
+"""Traditional laxity tests of an implant: constant compression, a swept IE or AP input.
+
+Two set-ups, as in the dissertation's Chapter 4:
+
+* displacement control (the validation rig, :func:`displacement_sweep`): a constant
+  compression, the IE rotation or AP translation prescribed in steps, VV and SI free and the
+  other degrees of freedom held where the seated insert started; returns the reaction torque
+  or force the rig measures;
+* load control (:func:`load_sweep`): a constant compression, the IE torque or AP force applied
+  in steps with that degree of freedom free too; returns the motion, and the load at which the
+  implant dislocates (a contact leaves the insert's footprint, or no equilibrium exists).
+
+Each step starts from the previous one (and, with friction, takes its contact forces: the
+incremental friction of :mod:`kneeopt.implant.stability`). Motions are relative to the seated
+pose: the insert under the compression alone with every degree of freedom free.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from kneeopt.implant.stability import (TEST_DOF, ImplantEquilibriumError, ImplantKnee,
+                                       ImplantState, solve_implant)
+
+#: Test -> (degree of freedom, unit at the file boundary).
+TESTS = {"IE": ("rotation", "deg"), "AP": ("ap", "mm")}
+#: Free besides the tested one (the validation rig: femoral VV and vertical translation free).
+FREE = ("adduction", "si")
+
+
+@dataclass(frozen=True)
+class LaxityCurve:
+    """One swept test (SI).
+
+    Attributes
+    ----------
+    test : {'IE', 'AP'}
+    control : {'displacement', 'load'}
+    flexion, compression : float
+        rad, N.
+    applied : ndarray (K,)
+        Prescribed motion (rad or m) or applied load (N·m or N), as ``control``.
+    measured : ndarray (K,)
+        Reaction (N·m or N) or motion (rad or m); NaN after a dislocation.
+    states : tuple[ImplantState]
+        One per solved step.
+    dislocated_at : float or None
+        First applied value at which the implant dislocated (or no equilibrium existed).
+    reason : str
+    """
+
+    test: str
+    control: str
+    flexion: float
+    compression: float
+    applied: np.ndarray
+    measured: np.ndarray
+    states: tuple
+    dislocated_at: float | None = None
+    reason: str = ""
+
+
+def seat(knee, flexion: float, compression: float, start=None) -> ImplantState:
+    """The insert under ``compression`` alone, every degree of freedom free."""
+    return solve_implant(knee, flexion, compression, {}, start=start)
+
+
+def _check(test):
+    if test not in TESTS:
+        raise ValueError(f"test '{test}': use one of {', '.join(TESTS)}")
+    return TESTS[test][0]
+
+
+def displacement_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str,
+                       values, free=FREE, friction=0.0, base: ImplantState = None) -> LaxityCurve:
+    """Prescribe ``values`` (rad for IE, m for AP; increasing from the seated pose) and measure
+    the rig's reaction (internal torque N·m, anterior force N)."""
+    dof = _check(test)
+    base = seat(knee, flexion, compression) if base is None else base
+    i = TEST_DOF.index(dof)
+    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
+    states, meas, prev, at, why = [], [], base, None, ""
+    for v in np.asarray(values, float):
+        fixed = dict(held, **{dof: base.u[i] + v})
+        try:
+            st = solve_implant(knee, flexion, compression, fixed, start=prev.q,
+                               frame=base.frame, friction=friction, previous=prev)
+        except ImplantEquilibriumError as e:
+            at, why = float(v), str(e)
+            break
+        if st.dislocated:
+            at, why = float(v), "a contact left the insert's footprint"
+            break
+        states.append(st)
+        meas.append(st.reaction[i])
+        prev = st
+    values = np.asarray(values, float)
+    measured = np.full(len(values), np.nan)
+    measured[:len(meas)] = meas
+    return LaxityCurve(test, "displacement", float(flexion), float(compression), values,
+                       measured, tuple(states), at, why)
+
+
+def load_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str, values,
+               free=FREE, friction=0.0, base: ImplantState = None) -> LaxityCurve:
+    """Apply ``values`` (internal torque N·m for IE, anterior force N for AP) and measure the
+    motion from the seated pose (rad, m); stops at the first dislocation."""
+    dof = _check(test)
+    base = seat(knee, flexion, compression) if base is None else base
+    i = TEST_DOF.index(dof)
+    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
+    states, meas, prev, at, why = [], [], base, None, ""
+    for v in np.asarray(values, float):
+        kw = {"internal_torque": v} if test == "IE" else {"anterior_force": v}
+        try:
+            st = solve_implant(knee, flexion, compression, held, start=prev.q,
+                               frame=base.frame, friction=friction, previous=prev, **kw)
+        except ImplantEquilibriumError as e:
+            at, why = float(v), str(e)
+            break
+        if st.dislocated:
+            at, why = float(v), "a contact left the insert's footprint"
+            break
+        states.append(st)
+        meas.append(st.u[i] - base.u[i])
+        prev = st
+    values = np.asarray(values, float)
+    measured = np.full(len(values), np.nan)
+    measured[:len(meas)] = meas
+    return LaxityCurve(test, "load", float(flexion), float(compression), values, measured,
+                       tuple(states), at, why)
+
+
+def describe(curve: LaxityCurve) -> str:
+    """One line for logs and summaries (file-boundary units)."""
+    unit = TESTS[curve.test][1]
+    f = math.degrees(curve.flexion)
+    tail = ("" if curve.dislocated_at is None else
+            f"; dislocated at {curve.dislocated_at * (math.degrees(1) if curve.test == 'IE' and curve.control == 'displacement' else 1e3 if curve.control == 'displacement' else 1):g}")
+    return f"{curve.test} {curve.control} control at {f:g} deg, {curve.compression:g} N ({unit}){tail}"

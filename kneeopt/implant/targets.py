@@ -1,0 +1,179 @@
+"""Natural-knee stability targets for the implant study (the dissertation's Chapter 4.2.3).
+
+The dissertation took torque–rotation and force–displacement curves of cadaveric natural
+knees under compression from the literature: anterior drawer 0–200 N and internal/external
+torque 0–15 or 20 N·m at 40° and 90° under 900 N (Ahmed 1987), internal torque 0–4.903 N·m at
+full extension under 734 N (Hsieh & Walker 1976). Those curves are not public in a form we
+can bundle (only figures), so kneeopt's targets are its own natural knee
+(:func:`kneeopt.knee.reference_knee.reference_knee`) under the same compression and loads:
+MODEL OUTPUT, labelled as such in the file (``data/natural_knee_targets.csv``, written by
+``kneeopt make-data``). A user with measured curves writes them in the same format.
+
+File format (CSV, ``#`` comments): ``test, flexion_deg, compression_N, ie_torque_Nm,
+ap_force_N, ie_rotation_deg, tibial_ap_mm, adduction_deg, tibial_ml_mm``, one row per load
+step, motions from the pose under the compression alone; ``test`` starts with ``IE`` or ``AP``
+(the tested degree of freedom). The AP translation is along the tibial x axis of that pose,
+as the implant rig's test frame (:mod:`kneeopt.implant.stability`).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from kneeopt.errors import DataFileError
+
+#: The dissertation's natural-knee tests: name -> (dof, flexion deg, compression N, peak load
+#: N·m or N, source of the conditions). Which of "15 or 20 N·m" goes with which flexion the
+#: text does not say; kneeopt takes 15 N·m at 40° and 20 N·m at 90°.
+NATURAL_TESTS = {
+    "IE_internal_0": ("IE", 0.0, 734.0, 4.903, "Hsieh & Walker 1976 conditions"),
+    "IE_internal_40": ("IE", 40.0, 900.0, 15.0, "Ahmed 1987 conditions"),
+    "IE_external_40": ("IE", 40.0, 900.0, -15.0, "Ahmed 1987 conditions"),
+    "IE_internal_90": ("IE", 90.0, 900.0, 20.0, "Ahmed 1987 conditions"),
+    "IE_external_90": ("IE", 90.0, 900.0, -20.0, "Ahmed 1987 conditions"),
+    "AP_anterior_40": ("AP", 40.0, 900.0, 200.0, "Ahmed 1987 conditions"),
+    "AP_anterior_90": ("AP", 90.0, 900.0, 200.0, "Ahmed 1987 conditions"),
+}
+COLUMNS = ("test", "flexion_deg", "compression_N", "ie_torque_Nm", "ap_force_N",
+           "ie_rotation_deg", "tibial_ap_mm", "adduction_deg", "tibial_ml_mm")
+
+
+@dataclass(frozen=True)
+class Target:
+    """One natural-knee curve (SI).
+
+    Attributes
+    ----------
+    name : str
+    dof : {'IE', 'AP'}
+    flexion, compression : float
+        rad, N.
+    load : ndarray (K,)
+        Internal torque (N·m) or anterior force (N), from 0.
+    motion : ndarray (K,)
+        Internal rotation (rad) or anterior tibial translation (m) from the compressed pose.
+    source : str
+    """
+
+    name: str
+    dof: str
+    flexion: float
+    compression: float
+    load: np.ndarray
+    motion: np.ndarray
+    source: str = ""
+
+    @property
+    def load_range(self) -> float:
+        return float(np.ptp(self.load))
+
+
+def natural_targets(knee, steps=10, tests=None) -> dict:
+    """The natural knee's curves under :data:`NATURAL_TESTS` (or the ``tests`` named), each in
+    ``steps`` equal load steps with continuation: ``{name: (Target, rows)}``, rows in the file
+    format's units. ``knee`` is a :class:`kneeopt.knee.equilibrium.KneeModel`."""
+    from kneeopt.frames import side_sign
+    from kneeopt.knee.equilibrium import Load, solve_equilibrium
+    from kneeopt.knee.laxity import laxity_of
+
+    out = {}
+    s = side_sign(knee.side)
+    for name in (tests or NATURAL_TESTS):
+        dof, flex, comp, peak, source = NATURAL_TESTS[name]
+        th = math.radians(flex)
+
+        def load_of(v):
+            f = np.array([v if dof == "AP" else 0.0, comp, 0.0])
+            m = np.array([0.0, s * v if dof == "IE" else 0.0, 0.0])
+            return Load(f, np.zeros(3), m, f"{name} {v:g}")
+
+        base = solve_equilibrium(knee, th, load_of(0.0), what=f"{name} (compression)")
+        loads = np.linspace(0.0, peak, steps + 1)
+        rows, motion, prev = [], [], base.x
+        for v in loads:
+            eq = solve_equilibrium(knee, th, load_of(v), start=prev, what=name)
+            prev = eq.x
+            lx = laxity_of(eq.x, base.x, th, knee.side)
+            motion.append(lx[1] if dof == "IE" else lx[2])
+            rows.append((name, flex, comp, v if dof == "IE" else 0.0, v if dof == "AP" else 0.0,
+                         math.degrees(lx[1]), lx[2] * 1e3, math.degrees(lx[0]), lx[4] * 1e3))
+        out[name] = (Target(name, dof, th, comp, loads, np.array(motion), source), rows)
+    return out
+
+
+def targets_text(results: dict, comment: str) -> str:
+    """CSV text of :func:`natural_targets`' result with a ``#`` comment block."""
+    lines = ["# " + ln for ln in comment.splitlines()] + [",".join(COLUMNS)]
+    for _, rows in results.values():
+        for r in rows:
+            lines.append(",".join([r[0]] + [f"{v:.6g}" for v in r[1:]]))
+    return "\n".join(lines) + "\n"
+
+
+def read_targets(path=None) -> dict:
+    """Targets of a file in the format above: ``{name: Target}`` (default: the bundled
+    ``data/natural_knee_targets.csv``). Errors name the file, line and column."""
+    if path is None:
+        from kneeopt import resources
+
+        path = resources.data_file("natural_knee_targets.csv")
+    path = Path(path)
+    try:
+        lines = [(i + 1, ln) for i, ln in enumerate(path.read_text().splitlines())
+                 if ln.strip() and not ln.lstrip().startswith("#")]
+    except FileNotFoundError:
+        raise DataFileError(path, "file not found", "check the path") from None
+    if not lines:
+        raise DataFileError(path, "empty file", "give a header and rows")
+    head = [h.strip() for h in next(csv.reader([lines[0][1]]))]
+    missing = [c for c in COLUMNS[:7] if c not in head]
+    if missing:
+        raise DataFileError(path, f"missing column(s) {', '.join(missing)}",
+                            "the header needs " + ", ".join(COLUMNS[:7]), line=lines[0][0])
+    groups = {}
+    for ln, text in lines[1:]:
+        cells = [c.strip() for c in next(csv.reader([text]))]
+        if len(cells) != len(head):
+            raise DataFileError(path, f"{len(cells)} fields where the header has {len(head)}",
+                                "give every row one value per column", line=ln)
+        row = dict(zip(head, cells))
+        name = row["test"]
+        dof = name.split("_")[0].upper()
+        if dof not in ("IE", "AP"):
+            raise DataFileError(path, f"test '{name}' does not start with IE or AP",
+                                "name the test IE_... or AP_...", line=ln, column="test")
+        vals = {}
+        for c in COLUMNS[1:7]:
+            try:
+                vals[c] = float(row[c])
+            except ValueError:
+                raise DataFileError(path, f"'{row[c]}' is not a number", "write a decimal number",
+                                    line=ln, column=c) from None
+            if not math.isfinite(vals[c]):
+                raise DataFileError(path, f"value is {row[c]} (not finite)",
+                                    "fill the gap; kneeopt does not guess missing data",
+                                    line=ln, column=c)
+        groups.setdefault(name, []).append((ln, dof, vals))
+    out = {}
+    for name, rows in groups.items():
+        dof = rows[0][1]
+        flex = {r[2]["flexion_deg"] for r in rows}
+        comp = {r[2]["compression_N"] for r in rows}
+        if len(flex) > 1 or len(comp) > 1:
+            raise DataFileError(path, f"test '{name}' mixes flexion angles or compressions",
+                                "one flexion and one compression per test", line=rows[0][0])
+        load = np.array([r[2]["ie_torque_Nm" if dof == "IE" else "ap_force_N"] for r in rows])
+        motion = np.array([math.radians(r[2]["ie_rotation_deg"]) if dof == "IE"
+                           else r[2]["tibial_ap_mm"] * 1e-3 for r in rows])
+        if np.any(np.diff(np.abs(load)) <= 0):
+            i = int(np.argmax(np.diff(np.abs(load)) <= 0)) + 1
+            raise DataFileError(path, f"test '{name}': the load must grow in magnitude row by "
+                                "row", "sort the rows from zero load", line=rows[i][0])
+        out[name] = Target(name, dof, math.radians(flex.pop()), comp.pop(), load, motion,
+                           str(path))
+    return out
