@@ -135,7 +135,7 @@ class ImplantState:
     fibre_tension : ndarray (n,)
         N, in the order of the knee's fibres (empty without ligaments).
     dislocated : bool
-        A contact left the insert's footprint, or no condyle touches.
+        A contact left the insert's footprint, or no condyle touches under compression.
     compression, friction : float
         N and μ of this solve.
     """
@@ -396,6 +396,26 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
             f"{anterior_force:g} N, prescribed {fixed} (Ipopt: "
             f"{solver.stats()['return_status']}, largest residual {np.abs(Q[free]).max():.2e})."
             " Fix: lower the load, or prescribe smaller steps")
+    return _state(knee, w, prm, Q, (R0, p0), fixed)
+
+
+def state_at(knee, flexion: float, compression: float, u, frame, internal_torque=0.0,
+             anterior_force=0.0) -> ImplantState:
+    """The state at test-DOF values ``u`` (5,) in ``frame`` without solving (frictionless):
+    reactions, contacts and tensions there, e.g. to check another solver's equilibrium
+    (the free DOF's reactions must vanish)."""
+    knee = _as_knee(knee)
+    R0, p0 = (np.asarray(x, float) for x in frame)
+    prm = parameters(knee, flexion, compression, (R0, p0), internal_torque, anterior_force)
+    w = np.asarray(u, float).copy()
+    Q = np.array(_functions(knee)[0](w, prm)).ravel()
+    return _state(knee, w, prm, Q, (R0, p0), {})
+
+
+def _state(knee, w, prm, Q, frame, fixed) -> ImplantState:
+    rep = _functions(knee)[1]
+    flexion, compression, internal_torque, anterior_force, friction = (
+        float(prm[0]), float(prm[1]), float(prm[2]), float(prm[3]), float(prm[22]))
     qq, deltas, pts, nrm, ten = (np.array(v) for v in rep(w, prm))
     names = list(CONDYLES) + (["cam"] if knee.design.cam_post is not None else [])
     over = dict(zip(names, deltas.ravel()))
@@ -416,8 +436,8 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
     d = knee.design
     out_of = any(abs(points[k][0] - d.condyles[k].dwell[0]) > FOOTPRINT_M[0]
                  or abs(points[k][2] - d.condyles[k].dwell[2]) > FOOTPRINT_M[1]
-                 for k in CONDYLES) or max(over[k] for k in CONDYLES) <= 0
-    return ImplantState(qq.ravel(), w, Q, (R0, p0), over, force,
+                 for k in CONDYLES) or (max(over[k] for k in CONDYLES) <= 0 and compression > 0)
+    return ImplantState(qq.ravel(), w, Q, frame, over, force,
                         points, normals, ten.ravel(), out_of, float(compression),
                         float(friction), {"internal_torque": float(internal_torque),
                                           "anterior_force": float(anterior_force)})

@@ -1,0 +1,394 @@
+"""The compressive load an implant needs to be as stable as the natural knee (Chapter 4).
+
+The natural knee's motion in the tested degree of freedom (IE rotation or AP translation, a
+:class:`kneeopt.implant.targets.Target`) is prescribed to the insert, point by point, on the
+validation rig (:mod:`kneeopt.implant.laxity`: VV and SI free, the other degrees of freedom held
+where the insert seated under the natural test's compression). At each point the compression
+is the unknown: the one at which the rig's reaction (IE torque or AP force) equals the natural
+knee's load there. Two ways, which must agree:
+
+* :func:`match_pi` — the dissertation's Appendix C: a proportional–integral controller drives
+  the compression in quasi-static increments, ``C = C₀ (1 + K_p e + K_i ∫e dt)`` clamped at 0,
+  with ``e`` the error between target and measured load normalised by the target's range
+  (positive when the implant resists too little) and C₀ = 2000 N as in Appendix C; each point
+  is held until the error settles, and every increment is logged;
+* :func:`match_nlp` — one CasADi NLP over the whole curve: the compression profile and the
+  free coordinates of every point are the variables, each point's equilibrium (the free
+  generalized forces vanish) a constraint; the objective is the squared tracking error (same
+  normalisation) plus a small smoothness term on the compression profile, which fixes the
+  compression where the reaction does not depend on it (zero motion). Ipopt, exact Hessian.
+
+Friction is not part of the matching (the dissertation's controlled runs and the NLP are
+frictionless here); the laxity sweeps take it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from kneeopt.errors import KneeoptError
+from kneeopt.implant.laxity import FREE, TESTS, seat
+from kneeopt.implant.stability import (TEST_DOF, ImplantEquilibriumError, ImplantKnee,
+                                       _N_PRM, _functions, parameters, solve_implant,
+                                       state_at)
+from kneeopt.implant.targets import Target
+
+#: Appendix C's default compressive load, N.
+DEFAULT_LOAD_N = 2000.0
+#: Largest compression the NLP may use, N (far above any physiological joint load).
+MAX_LOAD_N = 2.0e4
+#: Largest free generalized force of an accepted NLP point, N or N·m.
+EQUILIBRIUM_TOL = 1e-6
+#: A point is matched when its tracking error is below this fraction of the target's range.
+MATCH_TOL = 1e-3
+
+
+class MatchError(KneeoptError):
+    """The target cannot be matched at any compression (or the solver failed)."""
+
+
+@dataclass(frozen=True)
+class PIGains:
+    """Gains of :func:`match_pi` (Appendix C's form, on the normalised error).
+
+    Attributes
+    ----------
+    kp, ki : float or None
+        Proportional (1) and integral (1/s) gains. None (default): tuned per run, as the
+        dissertation tuned its gains per test, from the rig's sensitivity ∂r/∂C at the
+        target's peak point (two solves): with b = C₀ (∂r/∂C) / range the closed loop of one
+        increment has the proportional and integral loop gains ``p = b K_p`` and
+        ``g = b K_i dt``, set to :attr:`proportional` and :attr:`loop_gain` (stable for
+        p < 1, g < 2 (1 + p); the sensitivity is smaller at the lower points, so they settle
+        more slowly but never overshoot).
+    dt : float
+        Time per increment, s.
+    increments : int
+        Largest number of increments per point.
+    settle : float
+        A point ends when |e| falls below this and the compression has stopped moving.
+    default_load : float
+        C₀, N (Appendix C: 2000 N), also the first point's compression.
+    """
+
+    kp: float | None = None
+    ki: float | None = None
+    dt: float = 0.01
+    increments: int = 600
+    settle: float = 2e-5
+    default_load: float = DEFAULT_LOAD_N
+    loop_gain: float = 0.7
+    proportional: float = 0.3
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    """Compression that reproduces a target (SI).
+
+    Attributes
+    ----------
+    target : Target
+    method : {'pi', 'nlp'}
+    compression : ndarray (K,)
+        N, per target point.
+    reaction : ndarray (K,)
+        The rig's reaction at that compression (N·m or N).
+    error : ndarray (K,)
+        reaction − target load.
+    rms_error : float
+        RMS of ``error`` over the points (N·m or N).
+    dislocated : ndarray (K,) bool
+        A contact left the insert's footprint at that point.
+    reachable : ndarray (K,) bool
+        |error| ≤ :data:`MATCH_TOL` × the target's range (False from ``lost_at`` on).
+    lost_at : int or None
+        First target point the implant cannot follow (its prescribed motion has no
+        equilibrium, or a contact leaves the insert: the dislocations of the dissertation's
+        Fig. 4.6); the arrays are NaN from there on.
+    seconds : float
+        Wall time of the match.
+    log : ndarray (N, 6)
+        PI only: time (s), point, target, measured, normalised error, compression (N).
+    rms_log : float
+        PI only: RMS of (measured − target) over every increment, the dissertation's figure.
+    """
+
+    target: Target
+    method: str
+    compression: np.ndarray
+    reaction: np.ndarray
+    error: np.ndarray
+    rms_error: float
+    dislocated: np.ndarray
+    reachable: np.ndarray
+    seconds: float
+    log: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    rms_log: float = float("nan")
+    states: tuple = ()
+    gains: tuple = ()
+    lost_at: int | None = None
+    lost_reason: str = ""
+
+    @property
+    def peak_compression(self) -> float:
+        """Compression at the target's peak load (the dissertation's comparison point); NaN
+        if the implant was lost before it."""
+        return float(self.compression[int(np.argmax(np.abs(self.target.load)))])
+
+    @property
+    def matched(self) -> int:
+        """Number of target points followed (from the first)."""
+        return len(self.target.load) if self.lost_at is None else self.lost_at
+
+
+def _setup(knee: ImplantKnee, target: Target, free=FREE):
+    if target.dof not in TESTS:
+        raise ValueError(f"target '{target.name}': dof '{target.dof}', use IE or AP")
+    dof = TESTS[target.dof][0]
+    i = TEST_DOF.index(dof)
+    base = seat(knee, target.flexion, target.compression)
+    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
+    return base, dof, i, held
+
+
+def _prescribed(base, dof, i, held, motion):
+    return dict(held, **{dof: base.u[i] + motion})
+
+
+#: Largest step of the prescribed motion per solve when moving to the next target point.
+MAX_STEP = {"rotation": math.radians(2.0), "ap": 1e-3}
+
+
+def _walk(knee, target, C, base, dof, i, held, prev, motion):
+    """Equilibrium at ``motion`` reached from state ``prev`` in steps of at most
+    :data:`MAX_STEP` (the natural knee's first load step can rotate it by 20°)."""
+    m0 = prev.u[i] - base.u[i]
+    n = max(1, int(math.ceil(abs(motion - m0) / MAX_STEP[dof] - 1e-9)))
+    for m in np.linspace(m0, motion, n + 1)[1:]:
+        prev = solve_implant(knee, target.flexion, C, _prescribed(base, dof, i, held, m),
+                             start=prev.q, frame=base.frame)
+    return prev
+
+
+def _finish(knee, target, method, comp, states, t0, lost=(None, ""), **kw):
+    i = TEST_DOF.index(TESTS[target.dof][0])
+    K, n = len(target.load), len(states)
+    pad = np.full(K - n, np.nan)
+    reaction = np.r_[[s.reaction[i] for s in states], pad]
+    comp = np.r_[np.asarray(comp, float)[:n], pad]
+    err = reaction - target.load
+    rng = max(target.load_range, 1e-12)
+    reach = np.zeros(K, bool)
+    reach[:n] = np.abs(err[:n]) <= MATCH_TOL * rng
+    disl = np.zeros(K, bool)
+    disl[:n] = [s.dislocated for s in states]
+    return MatchResult(target, method, comp, reaction, err,
+                       float(np.sqrt(np.mean(err[:n] ** 2))) if n else float("nan"), disl,
+                       reach, time.perf_counter() - t0, states=tuple(states), lost_at=lost[0],
+                       lost_reason=lost[1], **kw)
+
+
+def _reach(knee, target, C, base, dof, i, held):
+    """States along the target at compression ``C`` until the first point the implant cannot
+    follow: (states, (lost_at or None, reason))."""
+    out, prev = [], base
+    for j, m in enumerate(target.motion):
+        try:
+            prev = _walk(knee, target, C, base, dof, i, held, prev, m)
+        except ImplantEquilibriumError as ex:
+            return out, (j, f"no equilibrium: {ex}")
+        if prev.dislocated:
+            return out, (j, "a contact left the insert's footprint")
+        out.append(prev)
+    return out, (None, "")
+
+
+def _unreachable(knee, result: MatchResult, raise_unreachable: bool) -> MatchResult:
+    n = result.matched
+    if raise_unreachable and not result.reachable[:n].all():
+        t = result.target
+        unit, scale = ("deg", math.degrees(1)) if t.dof == "IE" else ("mm", 1e3)
+        bad = np.nonzero(~result.reachable[:n])[0]
+        pts = ", ".join(f"{t.motion[j] * scale:.3g} {unit} (target {t.load[j]:.4g}, reached "
+                        f"{result.reaction[j]:.4g} at {result.compression[j]:.0f} N)"
+                        for j in bad[:4])
+        why = ("the implant alone resists more than the natural knee even without compression"
+               if np.any(result.compression[bad] < 1.0) else
+               f"no compression up to {MAX_LOAD_N:g} N resists enough")
+        raise MatchError(f"{knee.label}, target '{t.name}' ({result.method}): unreachable at "
+                         f"{len(bad)} of {n} points: {pts}: {why}. Fix: match a shorter range "
+                         "of the target (fewer points), or another design")
+    return result
+
+
+def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free=FREE,
+             raise_unreachable=True) -> MatchResult:
+    """The PI-controlled quasi-static simulation (Appendix C); see the module docstring."""
+    t0 = time.perf_counter()
+    base, dof, i, held = _setup(knee, target, free)
+    rng = max(target.load_range, 1e-12)
+    kp, ki = gains.kp, gains.ki
+    if kp is None or ki is None:
+        C0 = gains.default_load
+        reached, _ = _reach(knee, target, C0, base, dof, i, held)
+        if len(reached) < 2:
+            raise MatchError(f"{knee.label}, target '{target.name}' (pi): the implant cannot "
+                             "follow the target's first step, so there is nothing to tune on")
+        # The largest load point the implant follows (the peak, unless it is lost before).
+        jp = int(np.argmax(np.abs(target.load[:len(reached)])))
+        st = reached[jp]
+        try:
+            r = [st.reaction[i], solve_implant(
+                knee, target.flexion, 1.05 * C0, _prescribed(base, dof, i, held,
+                                                             target.motion[jp]),
+                start=st.q, frame=base.frame).reaction[i]]
+        except ImplantEquilibriumError as ex:
+            raise MatchError(f"{knee.label}, target '{target.name}' (pi): cannot tune the "
+                             f"gains ({ex})") from None
+        b = C0 * abs(r[1] - r[0]) / (0.05 * C0) / rng
+        if b < 1e-9:
+            raise MatchError(f"{knee.label}, target '{target.name}' (pi): the reaction does not "
+                             "depend on the compression at the peak point, so no compression "
+                             "can match it. Fix: check the target's motion")
+        kp = gains.proportional / b if gains.kp is None else gains.kp
+        ki = gains.loop_gain / (b * gains.dt) if gains.ki is None else gains.ki
+    C, integral, t = gains.default_load, 0.0, 0.0
+    prev = base
+    log, comp, states, lost = [], [], [], (None, "")
+    for j, (m, L) in enumerate(zip(target.motion, target.load)):
+        fixed = _prescribed(base, dof, i, held, m)
+        last_C = None
+        for inc in range(gains.increments):
+            try:
+                st = (_walk(knee, target, C, base, dof, i, held, prev, m) if inc == 0 else
+                      solve_implant(knee, target.flexion, C, fixed, start=prev.q,
+                                    frame=base.frame))
+            except ImplantEquilibriumError as ex:
+                lost = (j, f"no equilibrium at {C:.0f} N: {ex}")
+                break
+            if st.dislocated:
+                lost = (j, f"a contact left the insert's footprint at {C:.0f} N")
+                break
+            prev = st
+            e = (L - st.reaction[i]) / rng
+            log.append((t, j, L, st.reaction[i], e, C))
+            t += gains.dt
+            if abs(e) < gains.settle and last_C is not None and abs(C - last_C) < 1e-3 * max(C, 1):
+                break
+            integral += e * gains.dt
+            last_C = C
+            C = max(0.0, gains.default_load * (1 + kp * e + ki * integral))
+        if lost[0] is not None:
+            break
+        comp.append(prev.compression)
+        states.append(prev)
+    log = np.array(log).reshape(-1, 6)
+    res = _finish(knee, target, "pi", comp, states, t0, lost, log=log, gains=(kp, ki),
+                  rms_log=float(np.sqrt(np.mean((log[:, 3] - log[:, 2]) ** 2))))
+    return _unreachable(knee, res, raise_unreachable)
+
+
+_NLP = {}
+
+
+def _nlp_solver(knee, K, dof, i, fi, smoothness):
+    """The matching NLP for K points (cached per knee, size and degrees of freedom)."""
+    import casadi as ca
+
+    key = (knee.key, K, dof, tuple(fi), smoothness)
+    if key not in _NLP:
+        gen = _functions(knee)[0]
+        W = ca.MX.sym("W", len(fi), K)                   # free DOF (scaled) per point
+        Cs = ca.MX.sym("C", K)                           # compression / C₀
+        P = ca.MX.sym("P", 7 + _N_PRM, K)                # held w (5), target, range, prm
+        scale = ca.DM([1.0 if k < 2 else 0.01 for k in fi])
+        g, f = [], 0
+        for j in range(K):
+            w = ca.MX(P[0:5, j])
+            for a, k in enumerate(fi):
+                w[k] = W[a, j] * scale[a]
+            prm = ca.vertcat(P[7, j], Cs[j] * DEFAULT_LOAD_N, P[9:, j])
+            r = gen(w, prm)
+            g.append(ca.vertcat(*[r[k] for k in fi]))
+            f += ((r[i] - P[5, j]) / P[6, j]) ** 2
+        f += smoothness * ca.sumsqr(Cs[1:] - Cs[:-1])
+        nlp = {"x": ca.vertcat(ca.vec(W), Cs), "p": ca.vec(P), "f": f, "g": ca.vertcat(*g)}
+        _NLP[key] = ca.nlpsol("match", "ipopt", nlp, {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+            "ipopt.max_iter": 500})
+    return _NLP[key]
+
+
+def match_nlp(knee: ImplantKnee, target: Target, free=FREE, smoothness=1e-6, start=None,
+              raise_unreachable=True) -> MatchResult:
+    """The compression profile by one NLP over the whole target (see the module docstring).
+
+    Parameters
+    ----------
+    smoothness : float
+        Weight of Σ((C_{j+1} − C_j) / C₀)² against the normalised squared tracking error.
+    start : MatchResult, optional
+        Initial guess (e.g. a PI result); default the natural test's compression at every
+        point and the prescribed poses from the seated one.
+    """
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    base, dof, i, held = _setup(knee, target, free)
+    fi = [TEST_DOF.index(n) for n in free if n != dof]
+    rng = max(target.load_range, 1e-12)
+    # Initial guess: each point's equilibrium at the start compression, continued along the
+    # target (the poses of a 30° rotation are far from the seated one); the target is
+    # followed up to the first point the implant cannot reach.
+    if start is not None:
+        guess, lost = list(start.states), (start.lost_at, start.lost_reason)
+        Cg = np.asarray(start.compression, float)[:len(guess)]
+    else:
+        guess, lost = _reach(knee, target, target.compression, base, dof, i, held)
+        Cg = np.full(len(guess), target.compression)
+    K = len(guess)
+    if K < 2:
+        # Only the unloaded point, where the reaction does not depend on the compression.
+        return _finish(knee, target, "nlp", [np.nan] * K, guess, t0, lost)
+    solver = _nlp_solver(knee, K, dof, i, fi, smoothness)
+    sc = np.array([1.0 if k < 2 else 0.01 for k in fi])
+    Pv = np.zeros((7 + _N_PRM, K))
+    W0 = np.zeros((len(fi), K))
+    for j in range(K):
+        w = guess[j].u.copy()
+        Pv[0:5, j] = w
+        Pv[5, j], Pv[6, j] = target.load[j], rng
+        Pv[7:, j] = parameters(knee, target.flexion, 0.0, base.frame)
+        W0[:, j] = w[fi] / sc
+    nx = len(fi) * K
+    lbx = np.r_[np.full(nx, -np.inf), np.zeros(K)]
+    ubx = np.r_[np.full(nx, np.inf), np.full(K, MAX_LOAD_N / DEFAULT_LOAD_N)]
+    sol = solver(x0=np.r_[W0.ravel(order="F"), Cg / DEFAULT_LOAD_N], p=Pv.ravel(order="F"),
+                 lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+    status = solver.stats()["return_status"]
+    x = np.array(sol["x"]).ravel()
+    Wsol = x[:nx].reshape((len(fi), K), order="F") * sc[:, None]
+    comp = x[nx:] * DEFAULT_LOAD_N
+    # Ipopt's status is not the verdict (near a zero objective it may stop with
+    # Search_Direction_Becomes_Too_Small): every point's equilibrium is checked below, and its
+    # tracking error decides ``reachable``.
+    states = []
+    for j in range(K):
+        w = Pv[0:5, j].copy()
+        w[fi] = Wsol[:, j]
+        st = state_at(knee, target.flexion, comp[j], w, base.frame)
+        worst = np.abs(st.reaction[fi]).max() if fi else 0.0
+        if worst > EQUILIBRIUM_TOL:
+            raise MatchError(f"{knee.label}, target '{target.name}' (nlp, Ipopt: {status}): "
+                             f"point {j} is not an equilibrium (free residual {worst:.2e})")
+        if st.dislocated:
+            # At its matched compression the contact leaves the insert: lost from here.
+            lost = (j, f"a contact left the insert's footprint at {comp[j]:.0f} N")
+            break
+        states.append(st)
+    res = _finish(knee, target, "nlp", comp, states, t0, lost)
+    return _unreachable(knee, res, raise_unreachable)
