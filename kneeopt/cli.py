@@ -546,7 +546,8 @@ def cmd_make_data(args):
     import numpy as np
 
     from kneeopt import resources
-    from kneeopt.io.tables import refuse_existing, replace_atomic, write_csv_atomic
+    from kneeopt.io.tables import (refuse_existing, replace_atomic, write_csv_atomic,
+                                   write_text_atomic)
     from kneeopt.leg.coupling import coupling_table
     from kneeopt.leg.loads import loads_table
     from kneeopt.leg.motion import motion_table
@@ -607,10 +608,25 @@ def cmd_make_data(args):
             "measurement:\nthe bundled kinetostatic knee with stiffness factors "
             + ", ".join(f"{g} x{v:g}" for g, v in EXAMPLE_FACTORS.items())
             + ";\ncalibrating the bundled knee to this file should recover those factors."))
+        # Natural-knee stability targets for the implant study: the same knee, unscaled,
+        # under the dissertation's compressions and loads.
+        from kneeopt.implant.targets import natural_targets, targets_text
+
+        natural = targets_text(natural_targets(reference_knee(Path(d) / "mechanism.json")), (
+            "Natural-knee stability targets for `kneeopt tkr match` / `tkr study` (kneeopt "
+            "make-data). MODEL OUTPUT, not measurement:\nkneeopt's natural kinetostatic knee "
+            "(data/mechanism_reference.json, Table A.1 fibres) under the dissertation's "
+            "conditions\n(Chapter 4.2.3: 734 N at 0 deg after Hsieh & Walker 1976; 900 N at 40 and "
+            "90 deg after Ahmed 1987),\nbecause those cadaver curves are not public as numbers. "
+            "Motions from the pose under the compression alone;\ntibial_ap along that pose's "
+            "tibial x axis. See data/README.md."))
     refuse_existing([out / name for name in files] + [out / resources.MUSCLES,
                                                       out / "mechanism_reference.json",
-                                                      out / "laxity_targets_example.csv"],
+                                                      out / "laxity_targets_example.csv",
+                                                      out / "natural_knee_targets.csv"],
                     args.force)
+    write_text_atomic(out / "natural_knee_targets.csv", natural, overwrite=args.force)
+    print(f"wrote {out / 'natural_knee_targets.csv'}")
     replace_atomic(out / "laxity_targets_example.csv",
                    lambda tmp: Path(tmp).write_text(example), overwrite=args.force)
     print(f"wrote {out / 'laxity_targets_example.csv'}")

@@ -130,6 +130,14 @@ def test_make_data_reproduces_bundled_files(tmp_path):
     a = read_targets(tmp_path / "laxity_targets_example.csv")
     b = read_targets(resources.data_file("laxity_targets_example.csv"))
     assert a.tests == b.tests and np.allclose(a.values, b.values, rtol=1e-8, atol=1e-11)
+    from kneeopt.implant.targets import read_targets as read_natural
+
+    a = read_natural(tmp_path / "natural_knee_targets.csv")
+    b = read_natural(resources.data_file("natural_knee_targets.csv"))
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.allclose(a[k].motion, b[k].motion, rtol=1e-5, atol=1e-9), k
+        assert np.allclose(a[k].load, b[k].load) and a[k].compression == b[k].compression
 
 
 def test_lowpass_cutoff_recorded(tmp_path):

@@ -92,3 +92,130 @@ def test_dislocation_is_reported():
     with pytest.raises(ImplantEquilibriumError, match="no equilibrium at flexion 30.0 deg, "
                                                       "compression 0 N.*IE torque 3 N·m"):
         solve_implant(d, math.radians(30), 0.0, {"ap": 0.0, "ml": 0.0}, internal_torque=3.0)
+
+
+# --- soft tissue, cam and post, friction ----------------------------------------------------
+
+from kneeopt.implant.laxity import displacement_sweep, load_sweep  # noqa: E402
+from kneeopt.implant.soft_tissue import STRUCTURES, implant_soft_tissue, passive_path  # noqa: E402
+from kneeopt.implant.stability import (ImplantKnee, cam_gap, engagement_flexion,  # noqa: E402
+                                       state_at)
+from kneeopt.knee.ligaments import fibre_energy_symbolic, fibre_force, fibre_vectors  # noqa: E402
+
+
+def test_fibre_energy_is_the_integral_of_the_law():
+    """dU/dL of Eqn 2.1's strain energy (CasADi AD) is the tension, at every branch, and the
+    energy is zero in compression."""
+    import casadi as ca
+
+    e = ca.SX.sym("e")
+    K, L0 = 3000.0, 0.04
+    U = fibre_energy_symbolic(e, K, L0)
+    dU = ca.Function("dU", [e], [ca.gradient(U, e) / L0, U])
+    for eps in (-0.02, 0.0, 0.01, 0.03, 0.06, 0.061, 0.2):
+        d, u = (float(v) for v in dU(eps))
+        assert d == pytest.approx(float(fibre_force(eps, K)), rel=1e-12, abs=1e-12)
+        if eps <= 0:
+            assert u == 0.0
+    # trapezoid integral of the law against the closed form, over both branches
+    xs = np.linspace(0, 0.15, 30001)
+    num = np.trapezoid(fibre_force(xs, K), xs) * L0
+    assert float(dU(0.15)[1]) == pytest.approx(num, rel=1e-7)
+
+
+def test_soft_tissue_kept_per_design_and_balanced():
+    """CR keeps the PCL (unless --no-pcl), PS never; no ACL ever; each fibre's zero-load
+    length is 0.99 x its longest length along the implant's own passive path."""
+    d = read_designs()
+    cr, ps = d[("low_conformity_j_curve", "CR")], d[("low_conformity_j_curve", "PS")]
+    f_cr = implant_soft_tissue(cr)
+    assert set(f_cr.names) == {n for v in STRUCTURES.values() for n in v}
+    assert not any(n.startswith("PCL") for n in implant_soft_tissue(ps).names)
+    assert not any(n.startswith("PCL") for n in implant_soft_tissue(cr, pcl=False).names)
+    assert not any(n.startswith("ACL") for n in f_cr.names)
+    assert implant_soft_tissue(cr, ligaments=False) is None
+    q = passive_path(cr)
+    R, p = joint_transform(*q.T)
+    length, _ = fibre_vectors(f_cr, R, p)
+    assert np.allclose(length.max(axis=0) * 0.99, f_cr.rest_length, rtol=1e-12)
+
+
+def test_prescribed_reaction_is_the_derivative_of_the_minimised_energy():
+    """Virtual work with ligaments: at an equilibrium in the free DOF, the reaction on a
+    prescribed posterior drawer at 90 deg (the PCL taut) equals dE/du of the minimised total
+    potential (envelope theorem), checked by central differences of the energy; every free
+    residual is below 1e-6."""
+    import casadi as ca
+
+    from kneeopt.implant.stability import _functions, parameters
+
+    d = read_designs()[("high_conformity_gradual_radius", "CR")]
+    knee = ImplantKnee(d, implant_soft_tissue(d))
+    th = math.radians(90)
+    base = solve_implant(knee, th, 900.0, {})
+    P = ca.Function("P", list(_functions(knee)[2:4]), [_functions(knee)[4]])
+
+    def energy(a):
+        st = solve_implant(knee, th, 900.0, {"rotation": base.u[1], "ap": a, "ml": 0.0},
+                           start=base.q, frame=base.frame)
+        assert np.abs(st.reaction[[0, 3]]).max() < 1e-6
+        return float(P(st.u, parameters(knee, th, 900.0, base.frame))), st
+
+    a0, h = -4e-3, 1e-7
+    _, st = energy(a0)
+    dE = (energy(a0 + h)[0] - energy(a0 - h)[0]) / (2 * h)
+    assert st.reaction[2] == pytest.approx(dE, rel=1e-5)
+    i = int(np.argmax(st.fibre_tension))
+    assert knee.fibres.names[i].startswith("PCL") and st.fibre_tension[i] > 20.0
+
+
+def test_cam_engages_at_the_stated_flexion_and_holds_a_posterior_drawer():
+    """Each PS design's cam reaches the post within 2 deg of its stated engagement along the
+    seated path; at 90 deg it holds a posterior tibial drawer the CR form lets through."""
+    d = read_designs()
+    for (name, kind), ps in d.items():
+        if kind != "PS":
+            continue
+        assert math.degrees(engagement_flexion(ps)) == pytest.approx(
+            math.degrees(ps.cam_post.engagement), abs=2.0), name
+    ps, cr = d[("low_conformity_single_radius", "PS")], d[("low_conformity_single_radius", "CR")]
+    q40 = solve_implant(cr, math.radians(40), 50.0, {}).q
+    assert cam_gap(ps, q40) > 3e-3                              # clear in mid-flexion
+    th = math.radians(90)
+    moved = {}
+    for k, design in (("PS", ps), ("CR", cr)):
+        base = solve_implant(design, th, 500.0, {})
+        st = solve_implant(design, th, 500.0, {}, anterior_force=-150.0, start=base.q)
+        assert np.abs(st.reaction).max() < 1e-6
+        moved[k] = st.u[2]
+        if k == "PS":
+            assert st.contact_force["cam"] > 100.0
+    assert moved["CR"] < -5e-3 and abs(moved["PS"]) < 0.2 * abs(moved["CR"])
+
+
+def test_friction_adds_mu_n_rho_to_the_rotation_torque():
+    """Displacement-controlled internal rotation at 0 deg on the flat insert: Coulomb friction
+    (incremental, 0.04) adds μ Σ N_i ρ_i to the measured torque (N_i the contact forces, ρ_i
+    their distances from the rotation axis), and reduces the rotation under a torque."""
+    d = read_designs()[("low_conformity_single_radius", "CR")]
+    knee = ImplantKnee(d)
+    vals = np.radians(np.arange(1.0, 9.0, 1.0))
+    off = displacement_sweep(knee, 0.0, 667.0, "IE", vals)
+    on = displacement_sweep(knee, 0.0, 667.0, "IE", vals, friction=0.04)
+    for st_on, st_off, r_on, r_off in zip(on.states, off.states, on.measured, off.measured):
+        R0, p0 = st_off.frame
+        rho = [np.linalg.norm(((R0.T @ (joint_transform(*st_off.q)[0] @ st_off.contact_point[c]
+                                          + joint_transform(*st_off.q)[1] - p0)))[[0, 2]])
+               for c in ("medial", "lateral")]
+        expect = 0.04 * sum(st_off.contact_force[c] * r for c, r in zip(("medial", "lateral"), rho))
+        assert r_on - r_off == pytest.approx(expect, rel=0.03)
+    t_off = load_sweep(knee, 0.0, 667.0, "IE", [1.0, 2.0, 3.0])
+    t_on = load_sweep(knee, 0.0, 667.0, "IE", [1.0, 2.0, 3.0], friction=0.04)
+    assert np.all(t_on.measured < t_off.measured)
+
+
+def test_state_at_reports_a_solved_equilibrium():
+    d = read_designs()[("high_conformity_multi_radius", "CR")]
+    st = solve_implant(d, math.radians(30), 667.0, {"rotation": 0.05, "ap": 0.0, "ml": 0.0})
+    again = state_at(d, math.radians(30), 667.0, st.u, st.frame)
+    assert np.allclose(again.reaction, st.reaction, atol=1e-9) and np.allclose(again.q, st.q)

@@ -184,12 +184,20 @@ def _finish(knee, target, method, comp, states, t0, lost=(None, ""), **kw):
     rng = max(target.load_range, 1e-12)
     reach = np.zeros(K, bool)
     reach[:n] = np.abs(err[:n]) <= MATCH_TOL * rng
+    if n and _is_reference(target):
+        reach[0] = True       # the unloaded start: any compression holds it
     disl = np.zeros(K, bool)
     disl[:n] = [s.dislocated for s in states]
     return MatchResult(target, method, comp, reaction, err,
                        float(np.sqrt(np.mean(err[:n] ** 2))) if n else float("nan"), disl,
                        reach, time.perf_counter() - t0, states=tuple(states), lost_at=lost[0],
                        lost_reason=lost[1], **kw)
+
+
+def _is_reference(target) -> bool:
+    """The first point is the unloaded start (zero load, zero motion): there the reaction
+    hardly depends on the compression, which the match leaves to its neighbours."""
+    return target.load[0] == 0 and target.motion[0] == 0
 
 
 def _reach(knee, target, C, base, dof, i, held):
@@ -277,6 +285,8 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
             e = (L - st.reaction[i]) / rng
             log.append((t, j, L, st.reaction[i], e, C))
             t += gains.dt
+            if j == 0 and _is_reference(target):
+                break                     # nothing to control at the unloaded start
             if abs(e) < gains.settle and last_C is not None and abs(C - last_C) < 1e-3 * max(C, 1):
                 break
             integral += e * gains.dt

@@ -111,7 +111,9 @@ def targets_text(results: dict, comment: str) -> str:
     lines = ["# " + ln for ln in comment.splitlines()] + [",".join(COLUMNS)]
     for _, rows in results.values():
         for r in rows:
-            lines.append(",".join([r[0]] + [f"{v:.6g}" for v in r[1:]]))
+            # Round-off of the unloaded row (1e-14) written as the zero it is.
+            lines.append(",".join([r[0]] + [f"{0.0 if abs(v) < 1e-9 else v:.6g}"
+                                            for v in r[1:]]))
     return "\n".join(lines) + "\n"
 
 
