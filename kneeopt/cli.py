@@ -530,15 +530,77 @@ def cmd_loaded_motion(args):
 
 
 def cmd_tkr(args):
-    """Total knee replacement designs (so far: their conformity)."""
+    """Total knee replacement designs: conformity, laxity, matching natural stability, study."""
     from kneeopt.implant.designs import read_designs
-    from kneeopt.reports.conformity_report import write_conformity_report
 
     designs = read_designs(args.designs)
-    table = write_conformity_report(args.out, designs, args.overwrite)
-    for name, c in table.items():
-        print(f"{name}: conformity at 0/30/60/90 deg " + " / ".join(f"{v:.2f}" for v in c))
-    print(f"wrote {args.out}/conformity.csv and fig_conformity.png")
+    if args.action == "conformity":
+        from kneeopt.reports.conformity_report import write_conformity_report
+
+        table = write_conformity_report(args.out, designs, args.overwrite)
+        for name, c in table.items():
+            print(f"{name}: conformity at 0/30/60/90 deg " + " / ".join(f"{v:.2f}" for v in c))
+        print(f"wrote {args.out}/conformity.csv and fig_conformity.png")
+        return
+    from kneeopt.implant.matching import PIGains
+    from kneeopt.implant.targets import read_targets
+    from kneeopt.reports.static_optimization_report import Progress
+    from kneeopt.reports.tkr_report import (configuration, run_laxity, run_study,
+                                            write_study)
+
+    targets = read_targets(args.targets)
+    if args.test:
+        unknown = [t for t in args.test if t not in targets]
+        if unknown:
+            raise SystemExit(f"kneeopt tkr: unknown test(s) {', '.join(unknown)}; the targets "
+                             f"file has {', '.join(targets)}")
+        targets = {t: targets[t] for t in args.test}
+    gains = PIGains(kp=args.kp, ki=args.ki)
+    inputs = {"action": args.action, "designs": args.designs or "data/implant_designs.json",
+              "targets": args.targets or "data/natural_knee_targets.csv",
+              "method": args.method, "tests": list(targets), "kp": args.kp, "ki": args.ki}
+    if args.action == "study":
+        results, matches, errors, timing = run_study(
+            designs, targets, args.method, laxity=not args.no_laxity, gains=gains,
+            progress=Progress("tkr study"))
+    else:
+        if not args.design:
+            raise SystemExit(f"kneeopt tkr {args.action}: give --design (one of "
+                             f"{', '.join(sorted({n for n, _ in designs}))})")
+        try:
+            cfg = configuration(designs, args.design, args.kind, not args.no_ligaments,
+                                not args.no_pcl)
+        except KeyError as e:
+            raise SystemExit(f"kneeopt tkr: {e.args[0]}") from None
+        inputs.update(design=args.design, kind=args.kind, ligaments=not args.no_ligaments,
+                      pcl=cfg.pcl, friction=args.friction)
+        import time
+
+        from kneeopt.reports.tkr_report import run_match
+
+        t0 = time.perf_counter()
+        results, matches, errors = {}, {}, []
+        if args.action == "laxity":
+            results[cfg] = run_laxity(cfg, targets, friction=args.friction)
+        else:
+            from kneeopt.implant.matching import MatchError
+
+            progress = Progress(f"tkr match {args.design} {args.kind}")
+            for k, (name, t) in enumerate(targets.items()):
+                try:
+                    matches[(cfg, name)] = run_match(cfg, t, args.method, gains)
+                except MatchError as e:
+                    errors.append(str(e))
+                progress(k + 1, len(targets))
+        timing = {"total_s": time.perf_counter() - t0, "configurations": 1}
+    head = write_study(args.out, results, matches, targets, designs, timing, inputs, errors,
+                       args.method, args.overwrite)
+    for k, v in head["comparisons"].items():
+        if v["cases"]:
+            print(f"{k}: {v['kneeopt_pct']:+.1f} % over {v['cases']} pairs (dissertation "
+                  f"+{v['dissertation_pct']} %)")
+    print(f"wrote {args.out}/summary.md ({timing['total_s']:.1f} s"
+          + (f", {len(errors)} failed runs listed there" if errors else "") + ")")
 
 
 def cmd_make_data(args):
@@ -913,11 +975,33 @@ def build_parser():
 
     s = sub.add_parser("tkr", help="total knee replacement designs",
                        description="Parametric TKR designs (data/implant_designs.json: four "
-                       "generic designs in CR and PS form). 'conformity': the conformity ratio "
-                       "(femoral / insert sagittal radius at the dwell point) against flexion, "
-                       "as the dissertation's Fig. 4.2.")
-    s.add_argument("action", choices=("conformity",), help="what to compute")
+                       "generic designs in CR and PS form) on a quasi-static test rig, and the "
+                       "compressive load each needs to be as stable as the natural knee "
+                       "(the dissertation's Chapter 4).")
+    s.add_argument("action", choices=("conformity", "laxity", "match", "study"),
+                   help="conformity: Fig. 4.2; laxity: the validation rig (667 N, IE to 20 deg, "
+                   "AP to 10 mm at 0 and 15 deg) and the natural tests' loads at their "
+                   "compression, for one --design; match: the compression that reproduces "
+                   "each natural-knee curve, for one --design; study: every design x CR/PS x "
+                   "with/without ligaments (and CR without PCL) x every test, with the "
+                   "dissertation's comparisons")
     s.add_argument("--designs", help="designs JSON (default: data/implant_designs.json)")
+    s.add_argument("--design", help="design name (laxity, match)")
+    s.add_argument("--kind", choices=("CR", "PS"), default="CR", help="CR or PS form (default CR)")
+    s.add_argument("--no-ligaments", action="store_true", help="the bare implant")
+    s.add_argument("--no-pcl", action="store_true", help="a CR design without its PCL")
+    s.add_argument("--targets", help="natural-knee targets CSV (default: "
+                   "data/natural_knee_targets.csv, kneeopt's natural knee, model output)")
+    s.add_argument("--test", nargs="+", help="only these tests of the targets file")
+    s.add_argument("--method", choices=("nlp", "pi", "both"), default="nlp",
+                   help="matching: the CasADi NLP (default), the PI-controlled simulation of "
+                   "Appendix C, or both (their agreement is reported)")
+    s.add_argument("--kp", type=float, help="PI proportional gain (default: tuned per run)")
+    s.add_argument("--ki", type=float, help="PI integral gain, 1/s (default: tuned per run)")
+    s.add_argument("--friction", type=float, default=0.0,
+                   help="Coulomb coefficient on the condyles for tkr laxity (the dissertation: "
+                   "0.04; default 0)")
+    s.add_argument("--no-laxity", action="store_true", help="study: skip the laxity sweeps")
     s.add_argument("--out", required=True, help="output directory (written as a whole)")
     s.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     s.set_defaults(func=cmd_tkr)

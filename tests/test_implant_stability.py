@@ -77,21 +77,27 @@ def test_higher_conformity_resists_more():
 
 
 def test_dislocation_is_reported():
-    """A drawer the flat insert cannot hold in its dish: the contact leaves the footprint. A
+    """A drawer the flat insert cannot hold in its dish: as a ball in a socket the contact
+    moves R_i sin α from the dwell point (tan α = F / F_c), so it leaves the 22 mm footprint at
+    F = 667 N × tan(asin(22 / 105)) = 143 N: a load sweep in 50 N steps reports 150 N. A
     drawer without compression is held only where the dish's normal turns horizontal, far up
     its wall: dislocated too. A solve that cannot balance is an error naming the loads."""
+    from kneeopt.implant.laxity import load_sweep
+
     d = read_designs()[("low_conformity_single_radius", "CR")]
     a, st, _ = _drawer(d, 30.0, 100.0)
     assert not st.dislocated
-    _, st, _ = _drawer(d, 30.0, 400.0)
-    assert st.dislocated
+    sweep = load_sweep(d, math.radians(30), 667.0, "AP", [50.0, 100.0, 150.0, 200.0],
+                       free=("adduction", "rotation", "si", "ml"))
+    assert sweep.dislocated_at == 150.0 and len(sweep.states) == 2
     assert solve_implant(d, math.radians(30), 0.0, {}, anterior_force=100.0).dislocated
-    with pytest.raises(ImplantEquilibriumError, match="at flexion 30.0 deg, compression 667 N"
-                                                      ".*overcloses by 500.*through the insert"):
+    with pytest.raises(ImplantEquilibriumError, match="at flexion 30.0 deg, compression 667 N, "
+                                                      "si 500 mm.*overcloses by 500.*through"):
         solve_implant(d, math.radians(30), 667.0, {"si": 0.5})   # tibia 0.5 m up
-    with pytest.raises(ImplantEquilibriumError, match="no equilibrium at flexion 30.0 deg, "
-                                                      "compression 0 N.*IE torque 3 N·m"):
-        solve_implant(d, math.radians(30), 0.0, {"ap": 0.0, "ml": 0.0}, internal_torque=3.0)
+    # a torque without compression: held only far up the dish walls, beyond the insert
+    for torque in (3.0, 30.0):
+        assert solve_implant(d, math.radians(30), 0.0, {"ap": 0.0, "ml": 0.0},
+                             internal_torque=torque).dislocated
 
 
 # --- soft tissue, cam and post, friction ----------------------------------------------------

@@ -59,17 +59,57 @@ def insert_zones(c: Condyle):
     return zones
 
 
-def overclosure_symbolic(c: Condyle, R, p):
+#: Newton steps refining each interior contact candidate along its arc (see
+#: :func:`overclosure_symbolic`); two make the depth exact to round-off at implant rotations.
+NEWTON_STEPS = 1
+
+
+def _zone_depth_derivatives(Ck, rho_k, R, p, Oj, rho_j, zj, phi0):
+    """Depth of the femoral spine point at profile angle φ (S_f arc centre C_k, spine radius
+    ρ_k) below the spine circle (centre O_j, radius ρ_j, plane z = z_j of S_t), and its first
+    two derivatives in φ, at φ = ``phi0`` (CasADi expressions)."""
+    import casadi as ca
+
+    phi = ca.SX.sym("phi")
+    n = ca.vertcat(-ca.sin(phi), -ca.cos(phi), 0)
+    Qt = ca.mtimes(R.T, Ck + rho_k * n - p)
+    w = Qt[:2] - ca.DM(Oj)
+    s = ca.norm_2(w)
+    h = ca.sqrt((s - rho_j) ** 2 + (Qt[2] - zj) ** 2) * ca.sign(s - rho_j)
+    dh = ca.jacobian(h, phi)
+    d2h = ca.jacobian(dh, phi)
+    return ca.substitute([h, dh, d2h], [phi], [phi0])
+
+
+#: Profile-angle window (rad) about the flexion within which arcs can carry the contact: a
+#: contact farther round the condyle lies beyond the insert (a 22 mm arc turned 40° has moved
+#: its contact 15 mm, a 44 mm one 31 mm); the others are left out of the expressions.
+ARC_WINDOW = np.radians(40.0)
+
+
+def active_arcs(c: Condyle, flexion: float) -> tuple:
+    """Indices of the arcs of ``c`` whose profile range (the first one extended anteriorly)
+    comes within :data:`ARC_WINDOW` of ``flexion`` (rad)."""
+    out = []
+    for k, (lo, hi, _) in enumerate(c.arcs):
+        lo = lo - ANTERIOR_EXTENSION if k == 0 else lo
+        if lo - ARC_WINDOW <= flexion <= hi + ARC_WINDOW:
+            out.append(k)
+    return tuple(out) or tuple(range(len(c.arcs)))
+
+
+def overclosure_symbolic(c: Condyle, R, p, arcs=None):
     """Overclosure (m), contact point (S_t) and unit normal (S_t, from the insert into the
     femur) of condyle ``c`` for the pose ``(R, p)`` of S_t in S_f (CasADi expressions or
-    numbers). Negative overclosure is the gap.
+    numbers). Negative overclosure is the gap. ``arcs``: the arc indices to consider (default
+    all; see :func:`active_arcs`).
 
     With lips (:func:`insert_zones`), a femoral spine point's depth is taken against the
     piece of the insert spine whose angular zone it lies in (the zones are bounded by the
     common normals, which pass through both centres). The candidates are, for each femoral arc
-    and each insert piece, the arc point farthest from that piece's centre; each is scored by
-    its true depth and the deepest kept. Where the deepest point sits exactly on a zone
-    boundary this can underestimate the depth slightly (it is exact within a zone).
+    and each insert piece, the arc point farthest from that piece's centre, and the arc's
+    crossings of the zone boundaries; each is scored by its true depth and the deepest kept
+    (exact while the sagittal planes are parallel, as without lips).
     """
     import casadi as ca
 
@@ -104,22 +144,60 @@ def overclosure_symbolic(c: Condyle, R, p):
                 out = tuple(ca.if_else(inside, a, b) for a, b in zip(cand, out))
         return out
 
+    # Zone boundaries (through the dish centre, along the common normals), as planes of S_t
+    # with in-plane normals ν: for the boundary candidates below.
+    bounds = []
+    if len(zones) > 1:
+        for sgn in (1.0, -1.0):
+            bounds.append(np.array([np.cos(half), sgn * np.sin(half), 0.0]))
+
+    def on_arc(Ck, rho_k, lo, hi, phi):
+        phi = ca.fmin(ca.fmax(phi, lo), hi)
+        n = ca.vertcat(-ca.sin(phi), -ca.cos(phi), 0)
+        return ca.mtimes(R.T, Ck + rho_k * n - p)
+
     best = None
     for k, (lo, hi, Rk) in enumerate(c.arcs):
+        if arcs is not None and k not in arcs:
+            continue
         if k == 0:
             # The distal arc continues anteriorly (profile angles below 0°: the contact in
             # hyperextension or with the femur displaced posteriorly on the insert).
             lo = lo - ANTERIOR_EXTENSION
         Ck = ca.DM(centres[k])
-        for Oj, _ in zones:
+        cands = []
+        # Where the arc crosses a zone boundary: the depth's maximum along the arc can sit
+        # there (the depth is continuous across it but its slope is not), and without these
+        # candidates the potential would have a kink that stalls the equilibrium solvers.
+        # ν·(Q_t(φ) − O_i) = 0 with Q_t(φ) = Rᵀ(C_k + ρ n(φ) − p): −g_x sin φ − g_y cos φ = K
+        # for g = R ν; two roots φ = ψ ± acos(−K/|g|), each clamped to the arc.
+        for nu in bounds:
+            g = ca.mtimes(R, ca.DM(nu))
+            K = (float(nu @ np.r_[Oi, D[2]]) - ca.dot(ca.DM(nu), ca.mtimes(R.T, Ck - p))) / (Rk - rc)
+            rg = ca.sqrt(g[0] ** 2 + g[1] ** 2)
+            psi = ca.atan2(g[0], g[1])
+            # Clamped just inside ±1: no crossing gives the nearest point, with a finite slope
+            # (acos' is infinite at ±1, and 0 · ∞ would poison the derivatives with NaN).
+            a = ca.acos(ca.fmin(ca.fmax(-K / rg, -1 + 1e-9), 1 - 1e-9))
+            for sgn in (1, -1):
+                cands.append(on_arc(Ck, Rk - rc, lo, hi, psi + sgn * a))
+        for Oj, rho in zones:
             Of = ca.mtimes(R, ca.DM(np.r_[Oj, D[2]])) + p      # zone centre in S_f
             v = Ck - Of
-            # The spine point farthest from the centre in the femoral sagittal plane.
+            # The spine point farthest from the centre in the femoral sagittal plane: the
+            # deepest one while the two sagittal planes are parallel, a start otherwise ...
             phi = ca.atan2(-v[0], -v[1])
             phi = ca.fmin(ca.fmax(phi, lo), hi)
-            n = ca.vertcat(-ca.sin(phi), -ca.cos(phi), 0)
-            Q = Ck + (Rk - rc) * n                            # spine point, S_f
-            cand = depth(ca.mtimes(R.T, Q - p))               # in S_t
+            # ... refined by Newton steps on the 3-D depth against this zone's circle, so that
+            # under rotation and ab/adduction the candidate is the true maximiser along the
+            # arc (and the potential stays smooth where the contact changes zone).
+            for _ in range(NEWTON_STEPS):
+                h, dh, d2h = _zone_depth_derivatives(Ck, Rk - rc, R, p, Oj, rho, D[2], phi)
+                step = ca.if_else(d2h < -1e-12, dh / d2h, 0)
+                phi = ca.fmin(ca.fmax(phi - step, lo), hi)
+            cands.append(on_arc(Ck, Rk - rc, lo, hi, phi))    # in S_t
+        for Qt in cands:
+            cand = depth(Qt)
             if best is None:
                 best = cand
             else:

@@ -92,7 +92,10 @@ class Condyle:
 @dataclass(frozen=True)
 class CamPost:
     """The PS mechanism: a femoral cam (a cylinder along the femoral z axis) and a tibial post
-    (a plane facing posteriorly, its face at ``post_face_x`` in S_t, up to ``post_height``).
+    (its posterior face convex in the transverse plane, a vertical cylinder of radius
+    ``post_face_radius`` whose most posterior line is at ``post_face_x`` in S_t, up to
+    ``post_height``; rounded so that the tibia can rotate about the post, as modern PS posts
+    are).
 
     Attributes
     ----------
@@ -106,6 +109,8 @@ class CamPost:
         Top of the post above the tibial origin (S_t y), m.
     engagement : float
         Flexion (rad) beyond which the design intends the cam to engage the post.
+    post_face_radius : float
+        Transverse radius of the post's posterior face, m.
     """
 
     cam_centre: np.ndarray
@@ -113,6 +118,7 @@ class CamPost:
     post_face_x: float
     post_height: float
     engagement: float
+    post_face_radius: float = 0.010
 
 
 @dataclass(frozen=True)
@@ -189,8 +195,9 @@ class ImplantDesign:
                     f"{c.insert_coronal_radius * 1e3:g} mm is smaller than the femoral "
                     f"{c.coronal_radius * 1e3:g} mm: the insert would be more convex than the "
                     "condyle it must hold. Fix: an insert coronal radius >= the femoral one")
-        if self.cam_post is not None and not self.cam_post.cam_radius > 0:
-            raise ImplantError(f"{where}: cam radius must be positive")
+        if self.cam_post is not None and not (self.cam_post.cam_radius > 0
+                                              and self.cam_post.post_face_radius > 0):
+            raise ImplantError(f"{where}: cam radius and post face radius must be positive")
 
     def conformity(self, flexion_deg=(0.0, 30.0, 60.0, 90.0), condyle="medial") -> np.ndarray:
         """Conformity ratio (femoral / insert sagittal radius at the dwell point) at each
@@ -233,7 +240,8 @@ def design_from_dict(d: dict, kind: str, source="<dict>") -> ImplantDesign:
             cam = CamPost(np.array(ps["cam_centre_mm"], float) * 1e-3,
                           float(ps["cam_radius_mm"]) * 1e-3, float(ps["post_face_x_mm"]) * 1e-3,
                           float(ps["post_height_mm"]) * 1e-3,
-                          np.radians(float(ps["engagement_deg"])))
+                          np.radians(float(ps["engagement_deg"])),
+                          float(ps.get("post_face_radius_mm", 10.0)) * 1e-3)
         except (KeyError, TypeError, ValueError) as e:
             raise ImplantError(f"{where}: malformed 'ps' section ({e})") from None
     return ImplantDesign(name, kind, condyles, cam, source, d.get("notes", {}))

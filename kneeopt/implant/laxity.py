@@ -50,6 +50,8 @@ class LaxityCurve:
     dislocated_at : float or None
         First applied value at which the implant dislocated (or no equilibrium existed).
     reason : str
+    base : ImplantState
+        The seated pose the motions are measured from.
     """
 
     test: str
@@ -61,6 +63,7 @@ class LaxityCurve:
     states: tuple
     dislocated_at: float | None = None
     reason: str = ""
+    base: ImplantState | None = None
 
 
 def seat(knee, flexion: float, compression: float, start=None) -> ImplantState:
@@ -101,7 +104,7 @@ def displacement_sweep(knee: ImplantKnee, flexion: float, compression: float, te
     measured = np.full(len(values), np.nan)
     measured[:len(meas)] = meas
     return LaxityCurve(test, "displacement", float(flexion), float(compression), values,
-                       measured, tuple(states), at, why)
+                       measured, tuple(states), at, why, base)
 
 
 def load_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str, values,
@@ -113,14 +116,15 @@ def load_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str,
     i = TEST_DOF.index(dof)
     held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
     states, meas, prev, at, why = [], [], base, None, ""
+    last = 0.0
     for v in np.asarray(values, float):
-        kw = {"internal_torque": v} if test == "IE" else {"anterior_force": v}
         try:
-            st = solve_implant(knee, flexion, compression, held, start=prev.q,
-                               frame=base.frame, friction=friction, previous=prev, **kw)
-        except ImplantEquilibriumError as e:
-            at, why = float(v), str(e)
+            st = _load_step(knee, flexion, compression, held, test, last, v, prev, base,
+                            friction)
+        except _NoEquilibrium as e:
+            at, why = e.load, str(e.error)
             break
+        last = v
         if st.dislocated:
             at, why = float(v), "a contact left the insert's footprint"
             break
@@ -131,13 +135,42 @@ def load_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str,
     measured = np.full(len(values), np.nan)
     measured[:len(meas)] = meas
     return LaxityCurve(test, "load", float(flexion), float(compression), values, measured,
-                       tuple(states), at, why)
+                       tuple(states), at, why, base)
+
+
+class _NoEquilibrium(Exception):
+    def __init__(self, load, error):
+        super().__init__(str(error))
+        self.load, self.error = load, error
+
+
+def _load_step(knee, flexion, compression, held, test, v0, v1, prev, base, friction,
+               depth=3):
+    """The equilibrium at load ``v1`` from the state ``prev`` at ``v0``; a failed step is
+    halved (up to ``depth`` times) before it counts as no equilibrium, so that a dislocation
+    is not a solver's failure to take a large step."""
+    kw = {"internal_torque": v1} if test == "IE" else {"anterior_force": v1}
+    try:
+        return solve_implant(knee, flexion, compression, held, start=prev.q, frame=base.frame,
+                             friction=friction, previous=prev, **kw)
+    except ImplantEquilibriumError as e:
+        if depth == 0:
+            raise _NoEquilibrium(v1, e) from None
+    mid = _load_step(knee, flexion, compression, held, test, v0, 0.5 * (v0 + v1), prev, base,
+                     friction, depth - 1)
+    return _load_step(knee, flexion, compression, held, test, 0.5 * (v0 + v1), v1, mid, base,
+                      friction, depth - 1)
 
 
 def describe(curve: LaxityCurve) -> str:
     """One line for logs and summaries (file-boundary units)."""
-    unit = TESTS[curve.test][1]
     f = math.degrees(curve.flexion)
-    tail = ("" if curve.dislocated_at is None else
-            f"; dislocated at {curve.dislocated_at * (math.degrees(1) if curve.test == 'IE' and curve.control == 'displacement' else 1e3 if curve.control == 'displacement' else 1):g}")
-    return f"{curve.test} {curve.control} control at {f:g} deg, {curve.compression:g} N ({unit}){tail}"
+    text = f"{curve.test} {curve.control} control at {f:g} deg, {curve.compression:g} N"
+    if curve.dislocated_at is None:
+        return text
+    v = curve.dislocated_at
+    if curve.control == "displacement":
+        v, unit = (math.degrees(v), "deg") if curve.test == "IE" else (v * 1e3, "mm")
+    else:
+        unit = "N·m" if curve.test == "IE" else "N"
+    return f"{text}: dislocated at {v:g} {unit} ({curve.reason})"

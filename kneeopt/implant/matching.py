@@ -33,7 +33,8 @@ import numpy as np
 from kneeopt.errors import KneeoptError
 from kneeopt.implant.laxity import FREE, TESTS, seat
 from kneeopt.implant.stability import (TEST_DOF, ImplantEquilibriumError, ImplantKnee,
-                                       _N_PRM, _functions, parameters, solve_implant,
+                                       _N_PRM, _functions, arc_key, parameters,
+                                       solve_implant,
                                        state_at)
 from kneeopt.implant.targets import Target
 
@@ -242,10 +243,10 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
     kp, ki = gains.kp, gains.ki
     if kp is None or ki is None:
         C0 = gains.default_load
-        reached, _ = _reach(knee, target, C0, base, dof, i, held)
+        reached, lost0 = _reach(knee, target, C0, base, dof, i, held)
         if len(reached) < 2:
-            raise MatchError(f"{knee.label}, target '{target.name}' (pi): the implant cannot "
-                             "follow the target's first step, so there is nothing to tune on")
+            # The implant cannot follow the first loaded step: nothing to control.
+            return _finish(knee, target, "pi", [np.nan] * len(reached), reached, t0, lost0)
         # The largest load point the implant follows (the peak, unless it is lost before).
         jp = int(np.argmax(np.abs(target.load[:len(reached)])))
         st = reached[jp]
@@ -305,13 +306,15 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
 _NLP = {}
 
 
-def _nlp_solver(knee, K, dof, i, fi, smoothness):
-    """The matching NLP for K points (cached per knee, size and degrees of freedom)."""
+def _nlp_solver(knee, K, dof, i, fi, smoothness, flexion):
+    """The matching NLP for K points (cached per knee, size, degrees of freedom and the arcs
+    active at ``flexion``)."""
     import casadi as ca
 
-    key = (knee.key, K, dof, tuple(fi), smoothness)
+    arcs = arc_key(knee, flexion)
+    key = (knee.key, K, dof, tuple(fi), smoothness, arcs)
     if key not in _NLP:
-        gen = _functions(knee)[0]
+        gen = _functions(knee, arcs)[0]
         W = ca.MX.sym("W", len(fi), K)                   # free DOF (scaled) per point
         Cs = ca.MX.sym("C", K)                           # compression / C₀
         P = ca.MX.sym("P", 7 + _N_PRM, K)                # held w (5), target, range, prm
@@ -364,7 +367,7 @@ def match_nlp(knee: ImplantKnee, target: Target, free=FREE, smoothness=1e-6, sta
     if K < 2:
         # Only the unloaded point, where the reaction does not depend on the compression.
         return _finish(knee, target, "nlp", [np.nan] * K, guess, t0, lost)
-    solver = _nlp_solver(knee, K, dof, i, fi, smoothness)
+    solver = _nlp_solver(knee, K, dof, i, fi, smoothness, target.flexion)
     sc = np.array([1.0 if k < 2 else 0.01 for k in fi])
     Pv = np.zeros((7 + _N_PRM, K))
     W0 = np.zeros((len(fi), K))

@@ -37,7 +37,7 @@ import numpy as np
 
 from kneeopt.errors import KneeoptError
 from kneeopt.frames import joint_transform, joint_transform_symbolic, side_sign
-from kneeopt.implant.contact import arc_centres, overclosure_symbolic
+from kneeopt.implant.contact import active_arcs, arc_centres, overclosure_symbolic
 from kneeopt.implant.designs import CONDYLES, CamPost, ImplantDesign
 from kneeopt.knee.contact import CONTACT_STIFFNESS
 from kneeopt.knee.ligaments import (EPSILON_L, FibreSet, fibre_energy_symbolic,
@@ -98,7 +98,7 @@ class ImplantKnee:
                for c in (d.condyles[k] for k in CONDYLES)]
         cam = None if d.cam_post is None else (d.cam_post.cam_centre.tobytes(),
                                                d.cam_post.cam_radius, d.cam_post.post_face_x,
-                                               d.cam_post.post_height)
+                                               d.cam_post.post_height, d.cam_post.post_face_radius)
         fib = None if self.fibres is None else (
             self.fibres.names, self.fibres.origin.tobytes(), self.fibres.insertion.tobytes(),
             self.fibres.stiffness.tobytes(), self.fibres.rest_length.tobytes())
@@ -106,9 +106,9 @@ class ImplantKnee:
 
     @property
     def label(self) -> str:
-        lig = "no ligaments" if self.fibres is None else (
-            "with PCL" if any(n.startswith("PCL") for n in self.fibres.names) else
-            "ligaments, no PCL")
+        pcl = any(n.startswith("PCL") for n in self.fibres.names) if self.fibres else False
+        lig = ("no ligaments" if self.fibres is None else
+               "ligaments" if pcl or self.design.kind == "PS" else "ligaments, no PCL")
         return f"{self.design.name} {self.design.kind} ({lig})"
 
 
@@ -156,37 +156,44 @@ class ImplantState:
 
 
 def cam_post_symbolic(cam: CamPost, R, p, width=CAM_WIDTH_M):
-    """Overclosures (m) of the PS cam's two ends into the post, for the pose (R, p) of S_t in
-    S_f: a list of two CasADi expressions.
+    """Overclosure (m) of the PS cam into the post for the pose (R, p) of S_t in S_f: a
+    one-element list of CasADi expressions.
 
-    The cam is a cylinder of radius r and ``width`` along the femoral z axis through
-    ``cam_centre`` (S_f); the post's posterior face is the plane x = ``post_face_x`` of S_t,
-    up to ``post_height``. The cam is behind the post (smaller x) and overcloses where its
-    anterior extent passes the face; a tilted cylinder's extent is largest at an end, r √(1 −
-    a_x²) in front of its axis (a the axis in S_t). The line contact is carried by its two
-    ends, each with half the stiffness: smooth in the tilt, where the deeper end alone (a
-    maximum) would put a kink in the potential at zero tilt. Above the post's top an end is
-    free (overclosure −1 m)."""
+    Crossed cylinders: the cam, radius r along the femoral z axis through ``cam_centre``
+    (S_f), and the post's rounded posterior face, radius ρ about a vertical (tibial y) axis
+    ρ in front of ``post_face_x`` (S_t, z = 0). Their surfaces meet where the distance of the
+    two axes along their common normal falls below r + ρ (exact for crossed cylinders while
+    the nearest points lie within the cam's ``width`` and below the post's top, which holds
+    for the rotations of a PS knee); the cam being behind the post, that distance is counted
+    from the cam towards the post. Above the post's top the cam is free (overclosure −1 m).
+    The width enters only through the validity of the contact (the rounded post touches the
+    cam near its middle)."""
     import casadi as ca
 
-    a = ca.mtimes(R.T, ca.DM([0.0, 0.0, 1.0]))
-    reach_x = cam.cam_radius * ca.sqrt(1 - a[0] ** 2)
-    reach_y = cam.cam_radius * ca.sqrt(1 - a[1] ** 2)
-    out = []
-    for s in (-0.5, 0.5):
-        end = ca.mtimes(R.T, ca.DM(cam.cam_centre + np.array([0.0, 0.0, s * width])) - p)
-        d = end[0] + reach_x - cam.post_face_x
-        out.append(ca.if_else(end[1] - reach_y < cam.post_height, d, -1.0))
-    return out
+    a = ca.mtimes(R.T, ca.DM([0.0, 0.0, 1.0]))            # cam axis in S_t
+    c = ca.mtimes(R.T, ca.DM(cam.cam_centre) - p)          # cam centre in S_t
+    post = ca.DM([cam.post_face_x + cam.post_face_radius, 0.0, 0.0])
+    n = ca.cross(a, ca.DM([0.0, 1.0, 0.0]))                 # common normal (≈ −x)
+    n = -n / ca.norm_2(n)                                  # from the cam towards the post
+    dist = ca.dot(post - c, n)
+    d = cam.cam_radius + cam.post_face_radius - dist
+    # Height of the common normal's foot on the post axis: where the cam axis passes the post.
+    return [ca.if_else(c[1] - cam.cam_radius < cam.post_height, d, -1.0)]
 
 
 _CACHE = {}
 _N_PRM = 1 + 3 + 6 + 9 + 3 + 1 + 6 + 7 * _N_FRICTION
 
 
-def _functions(knee: ImplantKnee):
-    """CasADi (w, prm) -> potential and its pieces, cached per knee."""
-    key = knee.key
+def arc_key(knee, flexion):
+    """The condyle arcs that can touch at ``flexion`` (rad): part of the functions' cache key."""
+    return tuple(active_arcs(knee.design.condyles[c], flexion) for c in CONDYLES)
+
+
+def _functions(knee: ImplantKnee, arcs=None):
+    """CasADi (w, prm) -> potential and its pieces, cached per knee (and per set of active
+    arcs, :func:`arc_key`; default all arcs)."""
+    key = (knee.key, arcs)
     if key in _CACHE:
         return _CACHE[key]
     import casadi as ca
@@ -203,16 +210,17 @@ def _functions(knee: ImplantKnee):
     R, _ = joint_transform_symbolic(th, w[0], w[1], 0, 0, 0, knee.side)
     k = knee.stiffness
     U, deltas, points, normals = 0, [], [], []
-    for name in CONDYLES:
-        d, x, n = overclosure_symbolic(knee.design.condyles[name], R, t)
+    for ci, name in enumerate(CONDYLES):
+        d, x, n = overclosure_symbolic(knee.design.condyles[name], R, t,
+                                       None if arcs is None else arcs[ci])
         U += k * ca.fmax(d, 0) ** 3 / 3
         deltas.append(d)
         points.append(x)
         normals.append(n)
     if knee.design.cam_post is not None:
-        ends = cam_post_symbolic(knee.design.cam_post, R, t, knee.cam_width)
-        U += sum(k / 2 * ca.fmax(d, 0) ** 3 / 3 for d in ends)
-        deltas.append(ca.fmax(ends[0], ends[1]))
+        (d,) = cam_post_symbolic(knee.design.cam_post, R, t, knee.cam_width)
+        U += k * ca.fmax(d, 0) ** 3 / 3
+        deltas.append(d)
     tension = ca.SX(0, 1)
     if knee.fibres is not None:
         f = knee.fibres
@@ -246,18 +254,15 @@ def _functions(knee: ImplantKnee):
     return out
 
 
-def rep_cam(knee):
-    """CasADi (w, prm) -> the cam's two end overclosures (m), cached."""
-    ck = ("cam", knee.key)
-    if ck not in _CACHE:
-        import casadi as ca
+def describe_fixed(fixed: dict) -> str:
+    """Prescribed test DOF in file-boundary units, for messages: ``rotation 21.7 deg, ap 0 mm``."""
+    if not fixed:
+        return "nothing prescribed"
+    def clean(x):
+        return 0.0 if abs(x) < 1e-9 else x
 
-        _, _, w, prm, _ = _functions(knee)
-        R, _ = joint_transform_symbolic(prm[0], w[0], w[1], 0, 0, 0, knee.side)
-        t = prm[19:22] + ca.mtimes(ca.reshape(prm[10:19], 3, 3), w[2:5])
-        _CACHE[ck] = ca.Function("cam_ends", [w, prm], [ca.vertcat(*cam_post_symbolic(
-            knee.design.cam_post, R, t, knee.cam_width))])
-    return _CACHE[ck]
+    return ", ".join(f"{k} {clean(math.degrees(v)):.4g} deg" if k in ("adduction", "rotation")
+                     else f"{k} {clean(v * 1e3):.4g} mm" for k, v in fixed.items())
 
 
 def _as_knee(knee) -> ImplantKnee:
@@ -298,23 +303,77 @@ def seated_start(knee, flexion: float, compression=0.0) -> np.ndarray:
     return _SEATED[key].copy()
 
 
-def _nlp(knee, free):
-    ck = ("nlp", knee.key, tuple(free))
+def _nlp(knee, free, arcs=None):
+    ck = ("nlp", knee.key, tuple(free), arcs)
     if ck not in _CACHE:
         import casadi as ca
 
-        _, _, ws, ps, P = _functions(knee)
+        _, _, ws, ps, P = _functions(knee, arcs)
         xs = ca.SX.sym("xs", len(free))
         wfix = ca.SX.sym("wfix", 5)
         scale = np.array([1.0 if i < 2 else 0.01 for i in free])   # rad and 10 mm
         ww = ca.vertcat(*[xs[free.index(i)] * scale[free.index(i)] if i in free else wfix[i]
                           for i in range(5)])
         f = ca.substitute(P, ca.vertcat(ws, ps), ca.vertcat(ww, ps))
+        g = ca.gradient(f, xs)
+        newton = (ca.Function("implant_newton", [xs, ca.vertcat(wfix, ps)],
+                              [g, ca.hessian(f, xs)[0]]),
+                  ca.Function("implant_energy", [xs, ca.vertcat(wfix, ps)], [f]))
         _CACHE[ck] = (ca.nlpsol("implant", "ipopt", {"x": xs, "f": f,
                                                      "p": ca.vertcat(wfix, ps)},
                                 {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                                 "ipopt.tol": 1e-14, "ipopt.max_iter": 300}), scale)
+                                 "ipopt.tol": 1e-14, "ipopt.max_iter": 300}), scale, newton)
     return _CACHE[ck]
+
+
+#: Largest Newton step in the scaled free DOF (rad, and 10 mm units).
+MAX_NEWTON_STEP = 0.1
+
+
+def _minimise(newton, x, p, scale, tol, max_iter=40, polish=False):
+    """Damped Newton on the total potential in the scaled free DOF, exact Hessian (CasADi),
+    Armijo backtracking, the Hessian shifted to positive definite where it is not: the
+    minimiser (scaled), or None if it does not reach |generalized force| ≤ ``tol`` (``polish``:
+    return the last iterate instead, for a start that is already converged)."""
+    grad_hess, energy = newton
+    x = np.array(x, float)
+    f0 = float(energy(x, p))
+    for _ in range(max_iter):
+        g, H = (np.array(v) for v in grad_hess(x, p))
+        g = g.ravel()
+        if np.abs(g / scale).max() <= tol:
+            return x
+        H = 0.5 * (H + H.T)
+        shift = 0.0
+        for _ in range(8):
+            try:
+                L = np.linalg.cholesky(H + shift * np.eye(len(x)))
+                break
+            except np.linalg.LinAlgError:
+                shift = max(1e-8 * np.abs(H).max(), 10 * shift)
+        else:
+            return x if polish else None
+        dx = -np.linalg.solve(L.T, np.linalg.solve(L, g))
+        # At most 0.1 rad or 1 mm per step: Newton on a contact potential can otherwise leap
+        # to a far stationary point (the tibia turned over) instead of the nearby one.
+        dx *= min(1.0, MAX_NEWTON_STEP / np.abs(dx).max())
+        t, slope = 1.0, float(g @ dx)
+        for _ in range(30):
+            f1 = float(energy(x + t * dx, p))
+            if f1 <= f0 + 1e-4 * t * slope or abs(f1 - f0) <= 1e-15 * max(1.0, abs(f0)):
+                break
+            t *= 0.5
+        else:
+            return x if polish else None
+        x, f0 = x + t * dx, f1
+    g = np.array(grad_hess(x, p)[0]).ravel()
+    return x if (polish or np.abs(g / scale).max() <= tol) else None
+
+
+def _with(w, free, values):
+    out = np.array(w, float).copy()
+    out[free] = values
+    return out
 
 
 def parameters(knee, flexion, compression, frame, internal_torque=0.0, anterior_force=0.0,
@@ -371,7 +430,8 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
     for name in fixed:
         if name not in TEST_DOF:
             raise ValueError(f"fixed: unknown degree of freedom '{name}'; use {TEST_DOF}")
-    gen, rep, _, _, _ = _functions(knee)
+    arcs = arc_key(knee, flexion)
+    gen, rep, _, _, _ = _functions(knee, arcs)
     q = (seated_start(knee, flexion, compression) if start is None
          else np.array(start, float))
     q[0] = flexion
@@ -385,18 +445,35 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
     prm = parameters(knee, flexion, compression, (R0, p0), internal_torque, anterior_force,
                      friction, previous)
     free = [i for i, n in enumerate(TEST_DOF) if n not in fixed]
-    solver, scale = _nlp(knee, free)
-    sol = solver(x0=w[free] / scale, p=np.r_[w, prm])
-    w[free] = np.array(sol["x"]).ravel() * scale
-    Q = np.array(gen(w, prm)).ravel()
+    solver, scale, newton = _nlp(knee, free, arcs)
+    pw = np.r_[w, prm]
+    x = _minimise(newton, w[free] / scale, pw, scale, tol) if free else np.zeros(0)
+    status = "Newton"
+    if x is None:
+        # Newton from this start did not settle (a far start, a snap): Ipopt's globalisation.
+        sol = solver(x0=w[free] / scale, p=pw)
+        x = np.array(sol["x"]).ravel()
+        status = solver.stats()["return_status"]
+        # Ipopt may stop "at an acceptable level" just short of the tolerance on these stiff
+        # contacts: Newton steps on the stationarity equations (exact Hessian) polish it.
+        x = _minimise(newton, x, pw, scale, tol, max_iter=8, polish=True)
+    Q = np.array(gen(_with(w, free, x * scale), prm)).ravel()
+    w = _with(w, free, x * scale)
+    if np.abs(w[:2]).max() > math.pi / 2:
+        raise ImplantEquilibriumError(
+            f"{knee.label}: no equilibrium at flexion {math.degrees(flexion):.1f} deg, "
+            f"compression {compression:g} N, IE torque {internal_torque:g} N·m, AP force "
+            f"{anterior_force:g} N, {describe_fixed(fixed)}: the solver turned the tibia by "
+            f"{math.degrees(np.abs(w[:2]).max()):.0f} deg looking for one. Fix: lower the load, "
+            "or add compression")
     if free and np.abs(Q[free]).max() > tol:
         raise ImplantEquilibriumError(
             f"{knee.label}: no equilibrium at flexion {math.degrees(flexion):.1f} deg, "
             f"compression {compression:g} N, IE torque {internal_torque:g} N·m, AP force "
-            f"{anterior_force:g} N, prescribed {fixed} (Ipopt: "
-            f"{solver.stats()['return_status']}, largest residual {np.abs(Q[free]).max():.2e})."
+            f"{anterior_force:g} N, {describe_fixed(fixed)} (solver: {status}, largest "
+            f"residual {np.abs(Q[free]).max():.2e})."
             " Fix: lower the load, or prescribe smaller steps")
-    return _state(knee, w, prm, Q, (R0, p0), fixed)
+    return _state(knee, w, prm, Q, (R0, p0), fixed, arcs)
 
 
 def state_at(knee, flexion: float, compression: float, u, frame, internal_torque=0.0,
@@ -408,12 +485,13 @@ def state_at(knee, flexion: float, compression: float, u, frame, internal_torque
     R0, p0 = (np.asarray(x, float) for x in frame)
     prm = parameters(knee, flexion, compression, (R0, p0), internal_torque, anterior_force)
     w = np.asarray(u, float).copy()
-    Q = np.array(_functions(knee)[0](w, prm)).ravel()
-    return _state(knee, w, prm, Q, (R0, p0), {})
+    arcs = arc_key(knee, flexion)
+    Q = np.array(_functions(knee, arcs)[0](w, prm)).ravel()
+    return _state(knee, w, prm, Q, (R0, p0), {}, arcs)
 
 
-def _state(knee, w, prm, Q, frame, fixed) -> ImplantState:
-    rep = _functions(knee)[1]
+def _state(knee, w, prm, Q, frame, fixed, arcs=None) -> ImplantState:
+    rep = _functions(knee, arcs)[1]
     flexion, compression, internal_torque, anterior_force, friction = (
         float(prm[0]), float(prm[1]), float(prm[2]), float(prm[3]), float(prm[22]))
     qq, deltas, pts, nrm, ten = (np.array(v) for v in rep(w, prm))
@@ -423,20 +501,17 @@ def _state(knee, w, prm, Q, frame, fixed) -> ImplantState:
         worst = max(over, key=over.get)
         raise ImplantEquilibriumError(
             f"{knee.label}: at flexion {math.degrees(flexion):.1f} deg, compression "
-            f"{compression:g} N, prescribed {fixed}, the {worst} contact overcloses by "
+            f"{compression:g} N, {describe_fixed(fixed)}, the {worst} contact overcloses by "
             f"{over[worst] * 1e3:.1f} mm: the prescribed motion drives the femur through the "
             "insert, where the rigid-contact law has no meaning. Fix: prescribe a smaller "
             "displacement (the 'si' offset is from the start pose)")
     force = {k: knee.stiffness * max(v, 0.0) ** 2 for k, v in over.items()}
-    if "cam" in over:
-        ends = np.array(rep_cam(knee)(w, prm)).ravel()
-        force["cam"] = float(sum(knee.stiffness / 2 * max(e, 0.0) ** 2 for e in ends))
     points = {k: pts[:, i] for i, k in enumerate(CONDYLES)}
     normals = {k: nrm[:, i] for i, k in enumerate(CONDYLES)}
     d = knee.design
     out_of = any(abs(points[k][0] - d.condyles[k].dwell[0]) > FOOTPRINT_M[0]
                  or abs(points[k][2] - d.condyles[k].dwell[2]) > FOOTPRINT_M[1]
-                 for k in CONDYLES) or (max(over[k] for k in CONDYLES) <= 0 and compression > 0)
+                 for k in CONDYLES) or (max(over[k] for k in CONDYLES) <= 0 and compression > 1.0)
     return ImplantState(qq.ravel(), w, Q, frame, over, force,
                         points, normals, ten.ravel(), out_of, float(compression),
                         float(friction), {"internal_torque": float(internal_torque),
@@ -455,8 +530,8 @@ def cam_gap(knee, q) -> float:
         raise ValueError(f"{knee.design.name} ({knee.design.kind}) has no cam and post")
     R, p = joint_transform(*q, knee.side)
     high = replace(cam, post_height=1e3)
-    ends = cam_post_symbolic(high, ca.DM(R), ca.DM(p), knee.cam_width)
-    return -max(float(ca.evalf(e)) for e in ends)
+    (d,) = cam_post_symbolic(high, ca.DM(R), ca.DM(p), knee.cam_width)
+    return -float(ca.evalf(d))
 
 
 def engagement_flexion(design, seating=50.0, side="right", step_deg=1.0) -> float:

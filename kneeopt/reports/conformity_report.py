@@ -31,17 +31,22 @@ def write_conformity_report(out, designs: dict, overwrite=False):
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
-        for (name, kind), d in sorted(designs.items()):
-            if kind == "CR":
-                ax.plot(CONFORMITY_FLEXION_DEG, d.conformity(CONFORMITY_FLEXION_DEG), "o-",
-                        label=name)
-        ax.set_xlabel("knee flexion (deg)")
-        ax.set_ylabel("conformity ratio (femoral / insert sagittal radius)")
-        ax.set_ylim(0, 1)
-        ax.set_title("Conformity at the dwell point (medial condyle)", fontsize=9)
-        ax.legend(fontsize=7)
+        plot_conformity(ax, designs)
         fig.savefig(tmp / "fig_conformity.png", dpi=120)
         plt.close(fig)
 
     replace_directory_atomic(out, write, overwrite)
     return table
+
+
+def plot_conformity(ax, designs: dict):
+    """Fig. 4.2 on ``ax``: each design's conformity at 0/30/60/90° (medial condyle)."""
+    for (name, kind), d in sorted(designs.items()):
+        if kind == "CR":
+            ax.plot(CONFORMITY_FLEXION_DEG, d.conformity(CONFORMITY_FLEXION_DEG), "o-",
+                    label=name)
+    ax.set_xlabel("knee flexion (deg)")
+    ax.set_ylabel("conformity ratio (femoral / insert sagittal radius)")
+    ax.set_ylim(0, 1)
+    ax.set_title("Conformity at the dwell point (medial condyle)", fontsize=9)
+    ax.legend(fontsize=7)

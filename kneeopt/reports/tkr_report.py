@@ -1,0 +1,539 @@
+"""TKR stability reports (the dissertation's Chapter 4): traditional laxity, the compressive load
+that matches natural stability, and the whole study with the dissertation's comparisons.
+
+Outputs are written as whole directories (nothing half-written, nothing overwritten without
+``--overwrite``); file-boundary units are named in every column (``ie_rotation_deg``,
+``tibial_ap_mm``, ``compression_N``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from kneeopt.implant.laxity import TESTS, describe, displacement_sweep, load_sweep
+from kneeopt.implant.matching import MatchError, PIGains, match_nlp, match_pi
+from kneeopt.implant.soft_tissue import implant_soft_tissue
+from kneeopt.implant.stability import ImplantKnee
+from kneeopt.implant.targets import NATURAL_TESTS
+from kneeopt.io.tables import replace_directory_atomic, write_text_atomic
+
+#: The validation rig (Chapter 4.2.1): constant compression, flexion angles, IE (deg) and AP
+#: (mm) ranges, in 1° / 1 mm steps.
+VALIDATION_LOAD_N = 667.0
+VALIDATION_FLEXION_DEG = (0.0, 15.0)
+VALIDATION_RANGE = {"IE": 20.0, "AP": 10.0}
+#: The dissertation's comparisons (Chapter 4.3), per cent more compressive load.
+DISSERTATION = {"low_vs_high_conformity": 66.7, "without_ligaments": 28.2, "ps_vs_cr": 2.6,
+                "cr_without_pcl": 37.7}
+COMPARISON_TEXT = {
+    "low_vs_high_conformity": "lower- vs higher-conformity designs (all tests, with ligaments)",
+    "without_ligaments": "without vs with ligaments (IE tests)",
+    "ps_vs_cr": "PS vs CR (all tests, with ligaments)",
+    "cr_without_pcl": "CR without vs with PCL (IE tests)",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Configuration:
+    """One implanted knee of the study (hashed by identity: a key of the result dicts)."""
+
+    label: str
+    design: str
+    kind: str
+    ligaments: bool
+    pcl: bool
+    knee: ImplantKnee
+
+
+def configuration(designs: dict, name: str, kind: str, ligaments=True, pcl=True,
+                  friction_free=True) -> Configuration:
+    """The implanted knee of design ``name`` in form ``kind`` with the soft tissue asked for."""
+    if (name, kind) not in designs:
+        known = ", ".join(sorted({n for n, _ in designs}))
+        raise KeyError(f"no design '{name}' in {kind} form; known designs: {known}")
+    d = designs[(name, kind)]
+    pcl = pcl and kind == "CR" and ligaments
+    fibres = implant_soft_tissue(d, ligaments, pcl)
+    tissue = "no ligaments" if not ligaments else ("ligaments" if pcl or kind == "PS"
+                                                   else "ligaments, no PCL")
+    return Configuration(f"{name} {kind} ({tissue})", name, kind, ligaments, pcl,
+                         ImplantKnee(d, fibres))
+
+
+def study_configurations(designs: dict) -> list:
+    """Every design × CR/PS × with/without ligaments, and CR without its PCL."""
+    out = []
+    for name in sorted({n for n, _ in designs}):
+        for kind in ("CR", "PS"):
+            if (name, kind) not in designs:
+                continue
+            out.append(configuration(designs, name, kind, True))
+            out.append(configuration(designs, name, kind, False))
+            if kind == "CR":
+                out.append(configuration(designs, name, kind, True, pcl=False))
+    return out
+
+
+# --- traditional laxity --------------------------------------------------------------------
+
+def run_laxity(cfg: Configuration, targets: dict, friction=0.0) -> dict:
+    """Displacement control on the validation rig (667 N; IE to 20°, AP to 10 mm at 0° and
+    15°) and load control at the natural tests' compressions and loads (``targets``):
+    ``{'displacement': [LaxityCurve], 'load': [LaxityCurve]}``."""
+    disp, load = [], []
+    for test in ("IE", "AP"):
+        unit = math.radians(1.0) if test == "IE" else 1e-3
+        vals = np.arange(1.0, VALIDATION_RANGE[test] + 0.5, 1.0) * unit
+        for f in VALIDATION_FLEXION_DEG:
+            disp.append(displacement_sweep(cfg.knee, math.radians(f), VALIDATION_LOAD_N, test,
+                                           vals, friction=friction))
+    for t in targets.values():
+        load.append(load_sweep(cfg.knee, t.flexion, t.compression, t.dof, t.load[1:],
+                               friction=friction))
+    return {"displacement": disp, "load": load}
+
+
+def _laxity_rows(cfg, curves, control):
+    rows = []
+    for c in curves:
+        for st in c.states:
+            rows.append((cfg.label, c.test, control, math.degrees(c.flexion), c.compression,
+                         math.degrees(st.u[1] - c.base.u[1]), (st.u[2] - c.base.u[2]) * 1e3,
+                         st.reaction[1], st.reaction[2], int(st.dislocated)))
+        if c.dislocated_at is not None:
+            rows.append((cfg.label, c.test, control, math.degrees(c.flexion), c.compression,
+                         math.nan, math.nan, math.nan, math.nan, 1))
+    return rows
+
+
+LAXITY_HEADER = ("configuration,test,control,flexion_deg,compression_N,ie_rotation_deg,"
+                 "tibial_ap_mm,ie_torque_Nm,ap_force_N,dislocated")
+
+
+def laxity_text(results: dict) -> str:
+    """CSV of :func:`run_laxity` results ``{Configuration: result}``: one row per solved step
+    (rotation and AP displacement from the seated pose; the rig's IE torque and AP force on
+    the held or loaded degrees of freedom; under load control the applied load is the one
+    on the tested DOF). A row of NaN with ``dislocated = 1`` marks where a sweep stopped."""
+    lines = [LAXITY_HEADER]
+    for cfg, res in results.items():
+        for control in ("displacement", "load"):
+            for r in _laxity_rows(cfg, res[control], control):
+                lines.append(",".join([r[0], r[1], r[2]] + [f"{v:.6g}" for v in r[3:9]]
+                                      + [str(r[9])]))
+    return "\n".join(lines) + "\n"
+
+
+# --- matching -------------------------------------------------------------------------------
+
+def run_match(cfg: Configuration, target, method="nlp", gains: PIGains = PIGains()) -> dict:
+    """``{'nlp': MatchResult, 'pi': MatchResult}`` (those asked for; ``method`` nlp, pi or
+    both). Unreachable points are reported, not raised; a failed solve is a MatchError."""
+    out = {}
+    if method in ("pi", "both"):
+        out["pi"] = match_pi(cfg.knee, target, gains, raise_unreachable=False)
+    if method in ("nlp", "both"):
+        out["nlp"] = match_nlp(cfg.knee, target, raise_unreachable=False)
+    return out
+
+
+MATCH_HEADER = ("configuration,design,kind,ligaments,pcl,test,method,point,flexion_deg,"
+                "target_compression_N,ie_rotation_deg,tibial_ap_mm,target_load,reaction,"
+                "compression_N,reachable,dislocated")
+
+
+def match_text(matches: dict) -> str:
+    """CSV of matches ``{(Configuration, test name): {method: MatchResult}}``, one row per
+    target point (``target_load`` and ``reaction`` in N·m for IE tests, N for AP; rows after a
+    lost point are NaN)."""
+    lines = [MATCH_HEADER]
+    for (cfg, name), res in matches.items():
+        for method, m in res.items():
+            t = m.target
+            for j in range(len(t.load)):
+                rot = math.degrees(t.motion[j]) if t.dof == "IE" else 0.0
+                ap = t.motion[j] * 1e3 if t.dof == "AP" else 0.0
+                lines.append(",".join(
+                    [cfg.label, cfg.design, cfg.kind, str(int(cfg.ligaments)), str(int(cfg.pcl)),
+                     name, method, str(j)] + [f"{v:.6g}" for v in (
+                         math.degrees(t.flexion), t.compression, rot, ap, t.load[j],
+                         m.reaction[j], m.compression[j])]
+                    + [str(int(m.reachable[j])), str(int(m.dislocated[j]))]))
+    return "\n".join(lines) + "\n"
+
+
+def common_point(a, b) -> int | None:
+    """The highest target point both matches reach and follow (≥ 1), or None."""
+    n = min(a.matched, b.matched)
+    ok = [j for j in range(1, n) if a.reachable[j] and b.reachable[j]]
+    return ok[-1] if ok else None
+
+
+def comparisons(matches: dict, method="nlp") -> dict:
+    """The dissertation's four comparisons on the study's matches: for each pair of
+    configurations that differ only in the compared property, the per cent more compression
+    of the first at the highest target point both follow (the peak load where both reach it);
+    ``{key: {'mean_pct': float, 'cases': int, 'skipped': int, 'pairs': [...]}}``. Pairs whose
+    reference compression is below 1 N, or with no common point, are skipped (counted)."""
+    by = {}
+    for (cfg, name), res in matches.items():
+        if method in res:
+            by[(cfg.design, cfg.kind, cfg.ligaments, cfg.pcl, name)] = res[method]
+    designs = sorted({k[0] for k in by})
+    high = [d for d in designs if d.startswith("high")]
+    low = [d for d in designs if d.startswith("low")]
+    tests = sorted({k[4] for k in by})
+    pairs = {k: [] for k in DISSERTATION}
+    for t in tests:
+        ie = t.startswith("IE")
+        for kind in ("CR", "PS"):
+            pcl = kind == "CR"
+            for lo in low:
+                for hi in high:
+                    pairs["low_vs_high_conformity"].append(
+                        ((lo, kind, True, pcl, t), (hi, kind, True, pcl, t)))
+            for d in designs:
+                if ie:
+                    pairs["without_ligaments"].append(((d, kind, False, False, t),
+                                                       (d, kind, True, pcl, t)))
+        for d in designs:
+            pairs["ps_vs_cr"].append(((d, "PS", True, False, t), (d, "CR", True, True, t)))
+            if ie:
+                pairs["cr_without_pcl"].append(((d, "CR", True, False, t), (d, "CR", True, True, t)))
+    out = {}
+    for key, plist in pairs.items():
+        pct, skipped, rows = [], 0, []
+        for a, b in plist:
+            if a not in by or b not in by:
+                skipped += 1
+                continue
+            j = common_point(by[a], by[b])
+            if j is None or by[b].compression[j] < 1.0:
+                skipped += 1
+                continue
+            p = 100.0 * (by[a].compression[j] / by[b].compression[j] - 1.0)
+            pct.append(p)
+            rows.append((a, b, j, by[a].compression[j], by[b].compression[j], p))
+        out[key] = {"mean_pct": float(np.mean(pct)) if pct else float("nan"),
+                    "cases": len(pct), "skipped": skipped, "pairs": rows}
+    return out
+
+
+# --- figures --------------------------------------------------------------------------------
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _grid(n):
+    cols = min(n, 4)
+    return int(math.ceil(n / cols)), cols
+
+
+def plot_laxity(path, results: dict, targets: dict):
+    """Fig. 4.6-style: load-control laxity at the natural compressions, per test, one line per
+    configuration, the natural knee's curve in black, an ``x`` where the implant dislocated."""
+    plt = _plt()
+    names = list(targets)
+    r, c = _grid(len(names))
+    fig, axes = plt.subplots(r, c, figsize=(3.2 * c, 2.8 * r), constrained_layout=True,
+                             squeeze=False)
+    for ax, name in zip(axes.flat, names):
+        t = targets[name]
+        sx, ux = (math.degrees(1), "deg") if t.dof == "IE" else (1e3, "mm")
+        ax.plot(t.load, t.motion * sx, "k-", lw=2, label="natural knee (model)")
+        for cfg, res in results.items():
+            curve = next(cv for cv in res["load"] if cv.flexion == t.flexion
+                         and cv.compression == t.compression and cv.test == t.dof
+                         and np.sign(cv.applied[-1]) == np.sign(t.load[-1]))
+            n = len(curve.states)
+            x = np.r_[0.0, curve.applied[:n]]
+            y = np.r_[0.0, curve.measured[:n]] * sx
+            (ln,) = ax.plot(x, y, "-", lw=1, label=cfg.label)
+            if curve.dislocated_at is not None:
+                ax.plot(x[-1], y[-1], "x", color=ln.get_color(), ms=8)
+        ax.set_title(f"{name} ({t.compression:g} N)", fontsize=8)
+        ax.set_xlabel("IE torque (N·m)" if t.dof == "IE" else "AP force (N)", fontsize=8)
+        ax.set_ylabel(f"{'internal rotation' if t.dof == 'IE' else 'anterior translation'} "
+                      f"({ux})", fontsize=8)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=5)
+    fig.suptitle("Laxity at the natural knee's compression (x: dislocation)", fontsize=9)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_compression(path, matches: dict, targets: dict, method="nlp"):
+    """Figs. 4.7–4.10-style: the compression each configuration needs along each natural test,
+    against the target load; the natural test's compression dashed."""
+    plt = _plt()
+    names = list(targets)
+    r, c = _grid(len(names))
+    fig, axes = plt.subplots(r, c, figsize=(3.2 * c, 2.8 * r), constrained_layout=True,
+                             squeeze=False)
+    design_names = sorted({cfg.design for cfg, _ in matches})
+    colour = {d: f"C{k % 10}" for k, d in enumerate(design_names)}
+    for ax, name in zip(axes.flat, names):
+        t = targets[name]
+        for (cfg, tn), res in matches.items():
+            if tn != name or method not in res:
+                continue
+            m = res[method]
+            ok = m.reachable.copy()
+            ok[0] = False
+            ls = (":" if not cfg.ligaments else "-." if cfg.kind == "CR" and not cfg.pcl
+                  else "-")
+            ax.plot(np.abs(t.load[ok]), m.compression[ok], ls, color=colour[cfg.design],
+                    marker="o" if cfg.kind == "PS" else None, ms=2, lw=1)
+        ax.axhline(t.compression, color="k", ls="--", lw=0.8)
+        ax.set_title(name, fontsize=8)
+        ax.set_xlabel("|IE torque| (N·m)" if t.dof == "IE" else "AP force (N)", fontsize=8)
+        ax.set_ylabel("compression needed (N)", fontsize=8)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=colour[d], label=d) for d in design_names] + [
+        Line2D([], [], color="grey", ls="-", label="ligaments"),
+        Line2D([], [], color="grey", ls=":", label="no ligaments"),
+        Line2D([], [], color="grey", ls="-.", label="CR, no PCL"),
+        Line2D([], [], color="grey", marker="o", ms=3, label="PS")]
+    spare = list(axes.flat)[len(names):]
+    (spare[0] if spare else axes.flat[0]).legend(handles=handles, fontsize=6, loc="center")
+    fig.suptitle("Compressive load to match natural-knee stability (dashed: natural test; "
+                 "lines end where the implant is lost)", fontsize=9)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_displacement(path, results: dict):
+    """The validation rig (667 N): reaction against prescribed IE rotation / AP translation at
+    0° and 15°, an ``x`` where a sweep dislocated."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(8, 6), constrained_layout=True)
+    for cfg, res in results.items():
+        for k, curve in enumerate(res["displacement"]):
+            ax = axes.flat[k]
+            sx = math.degrees(1) if curve.test == "IE" else 1e3
+            n = len(curve.states)
+            x, y = np.r_[0.0, curve.applied[:n] * sx], np.r_[0.0, curve.measured[:n]]
+            (ln,) = ax.plot(x, y, lw=1, label=cfg.label)
+            if curve.dislocated_at is not None:
+                ax.plot(x[-1], y[-1], "x", color=ln.get_color(), ms=8)
+            ax.set_title(f"{curve.test} at {math.degrees(curve.flexion):g} deg, "
+                         f"{curve.compression:g} N", fontsize=8)
+            ax.set_xlabel("internal rotation (deg)" if curve.test == "IE"
+                          else "anterior translation (mm)", fontsize=8)
+            ax.set_ylabel("IE torque (N·m)" if curve.test == "IE" else "AP force (N)", fontsize=8)
+    axes.flat[0].legend(fontsize=5)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# --- summaries ------------------------------------------------------------------------------
+
+def _lost_text(m):
+    if m.lost_at is None:
+        return ""
+    t = m.target
+    v = t.motion[m.lost_at] * (math.degrees(1) if t.dof == "IE" else 1e3)
+    return f"lost at {v:.1f} {'deg' if t.dof == 'IE' else 'mm'}"
+
+
+def _cell(m):
+    j = m.matched - 1
+    if m.matched < 2:
+        return f"— ({_lost_text(m)})"
+    at_peak = m.lost_at is None
+    txt = f"{m.compression[j]:.0f}" if m.reachable[j] else f"({m.compression[j]:.0f})"
+    return txt if at_peak else f"{txt}* ({_lost_text(m)})"
+
+
+def match_table_md(matches: dict, targets: dict, method="nlp") -> list:
+    """Markdown rows: configuration × test, compression needed at the peak load (N)."""
+    names = list(targets)
+    cfgs = []
+    for (cfg, _), _ in matches.items():
+        if cfg not in cfgs:
+            cfgs.append(cfg)
+    lines = ["| configuration | " + " | ".join(names) + " |",
+             "|---|" + "---|" * len(names)]
+    for cfg in cfgs:
+        cells = []
+        for n in names:
+            res = matches.get((cfg, n), {})
+            cells.append(_cell(res[method]) if method in res else "error")
+        lines.append(f"| {cfg.label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_study(out, results: dict, matches: dict, targets: dict, designs: dict, timing: dict,
+                inputs: dict, errors: list, method="nlp", overwrite=False) -> dict:
+    """The study's directory: laxity.csv, match.csv, pi_log.csv (with the PI), summary.md,
+    run.json and the figures; returns the headline figures."""
+    comp = comparisons(matches, "nlp" if method in ("nlp", "both") else "pi")
+    agreement = []
+    for (cfg, name), res in matches.items():
+        if "pi" in res and "nlp" in res:
+            a, b = res["pi"], res["nlp"]
+            n = min(a.matched, b.matched)
+            j = [k for k in range(1, n) if a.reachable[k] and b.reachable[k]]
+            if j:
+                agreement.append(float(np.max(np.abs(a.compression[j] / b.compression[j] - 1))))
+    rms = {"nlp": [], "pi": []}
+    for (cfg, name), res in matches.items():
+        for k, m in res.items():
+            if m.matched >= 2 and m.reachable[:m.matched].all():
+                rms[k].append((name.startswith("IE"), m.rms_error, m.rms_log))
+    head = {"comparisons": {k: {"kneeopt_pct": v["mean_pct"], "dissertation_pct": DISSERTATION[k],
+                                "cases": v["cases"], "skipped": v["skipped"]}
+                            for k, v in comp.items()},
+            "pi_vs_nlp_largest_difference": max(agreement) if agreement else None,
+            "errors": len(errors), **timing}
+
+    def write(tmp):
+        from kneeopt.reports.conformity_report import plot_conformity
+
+        if results:
+            write_text_atomic(tmp / "laxity.csv", laxity_text(results))
+        if matches:
+            write_text_atomic(tmp / "match.csv", match_text(matches))
+        logs = ["configuration,test,time_s,point,target_load,measured,error,compression_N"]
+        for (cfg, name), res in matches.items():
+            if "pi" in res:
+                for row in res["pi"].log:
+                    logs.append(f"{cfg.label},{name}," + ",".join(f"{v:.6g}" for v in row))
+        if len(logs) > 1:
+            write_text_atomic(tmp / "pi_log.csv", "\n".join(logs) + "\n")
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+        plot_conformity(ax, designs)
+        fig.savefig(tmp / "fig_conformity.png", dpi=120)
+        plt.close(fig)
+        if results:
+            plot_displacement(tmp / "fig_laxity_validation.png", results)
+            plot_laxity(tmp / "fig_laxity_natural_loads.png", results, targets)
+        if matches:
+            plot_compression(tmp / "fig_compression.png", matches, targets,
+                             "nlp" if method in ("nlp", "both") else "pi")
+        action = inputs.get("action", "study")
+        md = [f"# TKR {'stability study' if action == 'study' else action} (kneeopt tkr {action})",
+              "",
+              ("Traditional laxity of an implanted knee: a constant compression and a swept "
+               "IE or AP input" if action == "laxity" else
+               "The compressive load each implanted knee needs to be as stable as the natural "
+               "knee") + " (the dissertation's Chapter 4), on kneeopt's generic designs "
+              "(data/implant_designs.json, every dimension assumed) and natural-knee targets "
+              f"({inputs.get('targets', 'data/natural_knee_targets.csv')}). **The bundled "
+              "targets are kneeopt's natural kinetostatic knee under the dissertation's "
+              "compressions, not cadaver measurements**, so the numbers below compare designs "
+              "with each other, not with the dissertation's patients.", "",
+              (f"Method: {method}. " if matches else "")
+              + f"Time: {timing.get('total_s', float('nan')):.1f} s "
+              f"({timing.get('configurations', 0)} configuration(s) × {len(targets)} tests).",
+              ""]
+        if any(v["cases"] for v in comp.values()):
+            md += ["## The dissertation's comparisons", "",
+                   "| comparison | kneeopt | dissertation | pairs compared (skipped) |",
+                   "|---|---|---|---|"]
+            for k, v in comp.items():
+                md.append(f"| {COMPARISON_TEXT[k]} | {v['mean_pct']:+.1f} % | "
+                          f"+{DISSERTATION[k]} % | {v['cases']} ({v['skipped']}) |")
+            md += ["", "Each pair differs in the compared property only (same test, same "
+                   "other settings); a pair is compared at the highest target point both "
+                   "follow, and skipped when either implant cannot follow the target's first "
+                   "step or needs no compression there.", ""]
+        if results:
+            md += ["## Traditional laxity", "",
+                   f"Validation rig: {VALIDATION_LOAD_N:g} N, IE rotation to "
+                   f"{VALIDATION_RANGE['IE']:g} deg and AP translation to "
+                   f"{VALIDATION_RANGE['AP']:g} mm in 1-unit steps, VV and SI free; natural "
+                   "loads: each target's torque or force steps at its compression. Sweeps that "
+                   "stopped:", ""]
+            stopped = [f"- {cfg.label}: {describe(c)}" for cfg, r in results.items()
+                       for c in r["displacement"] + r["load"] if c.dislocated_at is not None]
+            md += (stopped or ["- none"]) + [""]
+        if matches:
+            md += ["## Compression needed at the peak of each test (N)", "",
+               "Lost: the implant cannot follow the natural motion beyond that point (a contact "
+                   "leaves the insert, or no equilibrium); * the value at the last point it "
+                   "follows. Parentheses: not matched to 1e-3 of the load range (e.g. zero "
+                   "compression is already too stiff).", ""]
+            md += match_table_md(matches, targets, "nlp" if method in ("nlp", "both") else "pi")
+        if agreement:
+            md += ["", f"PI vs NLP: largest relative difference of the compression over the "
+                   f"loaded points both match, {max(agreement) * 100:.2f} % "
+                   f"({len(agreement)} curves)."]
+        for k in ("nlp", "pi"):
+            for ie, label, unit in ((True, "IE", "N·m"), (False, "AP", "N")):
+                vals = [r[1] for r in rms[k] if r[0] == ie]
+                if vals:
+                    md.append(f"- {k.upper()} tracking RMS at the target points, {label} tests: "
+                              f"{np.mean(vals):.2e} {unit} mean (dissertation: 0.52 N·m IE, "
+                              "8.17 N AP, over its whole runs)")
+                logs_ = [r[2] for r in rms[k] if r[0] == ie and np.isfinite(r[2])]
+                if logs_:
+                    md.append(f"- PI tracking RMS over every increment, {label} tests: "
+                              f"{np.mean(logs_):.3g} {unit} mean")
+        if errors:
+            md += ["", "## Runs that failed", ""] + [f"- {e}" for e in errors]
+        about = {"laxity.csv": "validation rig and natural loads, every step",
+                 "match.csv": "every target point", "pi_log.csv": "every PI increment",
+                 "fig_conformity.png": "Fig. 4.2",
+                 "fig_laxity_validation.png": "the validation rig",
+                 "fig_laxity_natural_loads.png": "Fig. 4.6",
+                 "fig_compression.png": "Figs. 4.7–4.10", "run.json": "inputs and headlines"}
+        present = [f"{k} ({v})" for k, v in about.items()
+                   if (tmp / k).exists() or k == "run.json"]
+        md += ["", "Files: " + ", ".join(present) + "."]
+        write_text_atomic(tmp / "summary.md", "\n".join(md) + "\n")
+        write_text_atomic(tmp / "run.json", json.dumps({**inputs, **head}, indent=1,
+                                                       default=str) + "\n")
+
+    replace_directory_atomic(out, write, overwrite)
+    return head
+
+
+def run_study(designs: dict, targets: dict, method="nlp", laxity=True, progress=None,
+              configs=None, gains: PIGains = PIGains()):
+    """Every configuration × every target (and the laxity sweeps): (results, matches, errors,
+    timing)."""
+    t0 = time.perf_counter()
+    configs = study_configurations(designs) if configs is None else configs
+    total = len(configs) * (len(targets) + (1 if laxity else 0))
+    done, results, matches, errors = 0, {}, {}, []
+    for cfg in configs:
+        if laxity:
+            results[cfg] = run_laxity(cfg, targets)
+            done += 1
+            if progress:
+                progress(done, total)
+        for name, t in targets.items():
+            try:
+                matches[(cfg, name)] = run_match(cfg, t, method, gains)
+            except MatchError as e:
+                errors.append(str(e))
+            done += 1
+            if progress:
+                progress(done, total)
+    return results, matches, errors, {"total_s": time.perf_counter() - t0,
+                                      "configurations": len(configs)}
+
+
+def default_targets_names():
+    """Names of the dissertation's natural tests (:data:`kneeopt.implant.targets.NATURAL_TESTS`)."""
+    return tuple(NATURAL_TESTS)
+
+
+__all__ = ["TESTS", "run_study", "write_study", "run_laxity", "run_match", "comparisons"]
