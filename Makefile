@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_opensim.py
 	$(BIN)/python benchmarks/bench_mechanism_fit.py
 	$(BIN)/python benchmarks/bench_laxity.py
+	$(BIN)/python benchmarks/bench_tkr.py
 
 clean-venv:
 	rm -rf $(VENV)

@@ -531,7 +531,7 @@ def cmd_loaded_motion(args):
 
 def cmd_tkr(args):
     """Total knee replacement designs: conformity, laxity, matching natural stability, study."""
-    from kneeopt.implant.designs import read_designs
+    from kneeopt.implant.designs import ImplantError, read_designs
 
     designs = read_designs(args.designs)
     if args.action == "conformity":
@@ -552,8 +552,8 @@ def cmd_tkr(args):
     if args.test:
         unknown = [t for t in args.test if t not in targets]
         if unknown:
-            raise SystemExit(f"kneeopt tkr: unknown test(s) {', '.join(unknown)}; the targets "
-                             f"file has {', '.join(targets)}")
+            raise ImplantError(f"unknown test(s) {', '.join(unknown)}; the targets file has "
+                               f"{', '.join(targets)}. Fix: name tests of that file")
         targets = {t: targets[t] for t in args.test}
     gains = PIGains(kp=args.kp, ki=args.ki)
     inputs = {"action": args.action, "designs": args.designs or "data/implant_designs.json",
@@ -565,13 +565,13 @@ def cmd_tkr(args):
             progress=Progress("tkr study"))
     else:
         if not args.design:
-            raise SystemExit(f"kneeopt tkr {args.action}: give --design (one of "
-                             f"{', '.join(sorted({n for n, _ in designs}))})")
+            raise ImplantError(f"tkr {args.action} needs --design (one of "
+                               f"{', '.join(sorted({n for n, _ in designs}))})")
         try:
             cfg = configuration(designs, args.design, args.kind, not args.no_ligaments,
                                 not args.no_pcl)
         except KeyError as e:
-            raise SystemExit(f"kneeopt tkr: {e.args[0]}") from None
+            raise ImplantError(e.args[0]) from None
         inputs.update(design=args.design, kind=args.kind, ligaments=not args.no_ligaments,
                       pcl=cfg.pcl, friction=args.friction)
         import time

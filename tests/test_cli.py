@@ -461,6 +461,51 @@ def test_tkr_conformity_command(tmp_path, capsys):
     assert main(["tkr", "conformity", "--out", str(out)]) == 2          # never overwrite
 
 
+def test_tkr_laxity_match_and_study_commands(tmp_path, capsys):
+    """tkr laxity writes the sweeps with the seated pose at zero; tkr match with both methods
+    agrees and logs the PI; a two-design study reports the dissertation's comparisons; bad
+    names are clear errors."""
+    import csv as _csv
+
+    lax = tmp_path / "lax"
+    assert main(["tkr", "laxity", "--design", "low_conformity_j_curve", "--friction", "0.04",
+                 "--out", str(lax)]) == 0
+    rows = list(_csv.DictReader(open(lax / "laxity.csv")))
+    first = [r for r in rows if r["test"] == "IE" and r["control"] == "displacement"][0]
+    assert float(first["ie_rotation_deg"]) == pytest.approx(1.0) and first["flexion_deg"] == "0"
+    assert (lax / "fig_laxity_natural_loads.png").is_file()
+    assert "Traditional laxity" in (lax / "summary.md").read_text()
+
+    m = tmp_path / "m"
+    assert main(["tkr", "match", "--design", "high_conformity_multi_radius", "--method", "both",
+                 "--test", "IE_internal_0", "--out", str(m)]) == 0
+    text = (m / "summary.md").read_text()
+    assert "PI vs NLP" in text and (m / "pi_log.csv").is_file()
+    rows = [r for r in _csv.DictReader(open(m / "match.csv")) if r["point"] != "0"]
+    by = {}
+    for r in rows:
+        by.setdefault(r["point"], {})[r["method"]] = float(r["compression_N"])
+    assert all(abs(v["pi"] / v["nlp"] - 1) < 0.02 for v in by.values())
+
+    designs = json.loads(resources.data_file("implant_designs.json").read_text())
+    designs["designs"] = [d for d in designs["designs"]
+                          if d["name"] in ("high_conformity_multi_radius", "low_conformity_j_curve")]
+    dpath = tmp_path / "two.json"
+    dpath.write_text(json.dumps(designs))
+    st = tmp_path / "s"
+    assert main(["tkr", "study", "--designs", str(dpath), "--test", "IE_internal_0",
+                 "AP_anterior_40", "--no-laxity", "--out", str(st)]) == 0
+    out = capsys.readouterr().out
+    assert "low_vs_high_conformity" in out and "dissertation +66.7 %" in out
+    run = json.loads((st / "run.json").read_text())
+    assert run["comparisons"]["low_vs_high_conformity"]["kneeopt_pct"] > 0
+    assert (st / "fig_compression.png").is_file()
+
+    assert main(["tkr", "match", "--design", "nope", "--out", str(tmp_path / "x")]) != 0
+    assert "known designs" in capsys.readouterr().err
+    assert main(["tkr", "study", "--test", "IE_sideways", "--out", str(tmp_path / "y")]) != 0
+
+
 def test_calibrated_fibres_reload_exactly(tmp_path):
     """fibres_calibrated.csv with --rest-lengths table is the calibrated knee itself: its
     laxity reproduces the calibration's own fit."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kneeopt.implant.laxity import TESTS, describe, displacement_sweep, load_sweep
+from kneeopt.implant.laxity import TESTS, displacement_sweep, load_sweep
 from kneeopt.implant.matching import MatchError, PIGains, match_nlp, match_pi
 from kneeopt.implant.soft_tissue import implant_soft_tissue
 from kneeopt.implant.stability import ImplantKnee
@@ -360,6 +360,36 @@ def _cell(m):
     return txt if at_peak else f"{txt}* ({_lost_text(m)})"
 
 
+def _sweep_name(curve):
+    f = f"{math.degrees(curve.flexion):g}°"
+    if curve.control == "displacement":
+        return f"{curve.test} {f} {curve.compression:g} N (disp.)"
+    sign = "int" if curve.test == "IE" and curve.applied[-1] > 0 else (
+        "ext" if curve.test == "IE" else "ant")
+    return f"{curve.test} {sign} {f} {curve.compression:g} N (load)"
+
+
+def _stop_value(curve):
+    if curve.dislocated_at is None:
+        return "—"
+    v = curve.dislocated_at
+    if curve.control == "displacement":
+        return f"{math.degrees(v):.0f}°" if curve.test == "IE" else f"{v * 1e3:.0f} mm"
+    return f"{v:g} N·m" if curve.test == "IE" else f"{v:g} N"
+
+
+def laxity_table_md(results: dict, targets: dict) -> list:
+    """Markdown rows: configuration × sweep, where the sweep stopped."""
+    cfgs = list(results)
+    sweeps = [_sweep_name(c) for c in results[cfgs[0]]["displacement"] + results[cfgs[0]]["load"]]
+    lines = ["| configuration | " + " | ".join(sweeps) + " |", "|---|" + "---|" * len(sweeps)]
+    for cfg in cfgs:
+        r = results[cfg]
+        lines.append(f"| {cfg.label} | " + " | ".join(
+            _stop_value(c) for c in r["displacement"] + r["load"]) + " |")
+    return lines
+
+
 def match_table_md(matches: dict, targets: dict, method="nlp") -> list:
     """Markdown rows: configuration × test, compression needed at the peak load (N)."""
     names = list(targets)
@@ -459,11 +489,10 @@ def write_study(out, results: dict, matches: dict, targets: dict, designs: dict,
                    f"Validation rig: {VALIDATION_LOAD_N:g} N, IE rotation to "
                    f"{VALIDATION_RANGE['IE']:g} deg and AP translation to "
                    f"{VALIDATION_RANGE['AP']:g} mm in 1-unit steps, VV and SI free; natural "
-                   "loads: each target's torque or force steps at its compression. Sweeps that "
-                   "stopped:", ""]
-            stopped = [f"- {cfg.label}: {describe(c)}" for cfg, r in results.items()
-                       for c in r["displacement"] + r["load"] if c.dislocated_at is not None]
-            md += (stopped or ["- none"]) + [""]
+                   "loads: each target's torque or force steps at its compression. Where each "
+                   "sweep stopped (the implant dislocated or no equilibrium exists; — : it held "
+                   "to the end):", ""]
+            md += laxity_table_md(results, targets) + [""]
         if matches:
             md += ["## Compression needed at the peak of each test (N)", "",
                "Lost: the implant cannot follow the natural motion beyond that point (a contact "
