@@ -52,6 +52,23 @@ def test_conforming_pair_barely_moves_under_a_drawer():
     assert 0 < a_conf < 1e-4 and a_flat > 50 * a_conf
 
 
+def test_fully_conforming_sphere_in_sphere_has_no_ap_motion():
+    """A fully conforming sphere in a sphere (femur and insert 40 mm, sagittal = coronal): the
+    ball cannot translate in its socket, so 100 N of drawer under 667 N moves it only by the
+    contact's compliance (less than its overclosure δ = √(F/2k) = 0.06 mm; measured 9 µm),
+    the socket's wall carrying the drawer."""
+    full = copy.deepcopy(BASE)
+    for c in full["condyles"].values():
+        c["sagittal_arcs_deg_mm"] = [[0, 130, 40.0]]
+        c["coronal_radius_mm"] = 40.0
+        c["insert_sagittal_radius_mm"] = 40.0
+        c["insert_coronal_radius_mm"] = 40.0
+    a, st, base = _drawer(design_from_dict(full, "CR"), 30.0, 100.0)
+    bound = math.sqrt(math.hypot(667.0, 100.0) / 2 / CONTACT_STIFFNESS)
+    assert 0 < a < min(bound, 1e-5)
+    assert np.abs(st.reaction).max() < 1e-6
+
+
 def test_higher_conformity_resists_more():
     """Displacement control as the dissertation's validation (667 N, VV and SI free): every
     higher-conformity design needs more IE torque at 2° and more AP force at 1 mm than every

@@ -173,7 +173,8 @@ def overclosure_symbolic(c: Condyle, R, p, arcs=None):
         # for g = R ν; two roots φ = ψ ± acos(−K/|g|), each clamped to the arc.
         for nu in bounds:
             g = ca.mtimes(R, ca.DM(nu))
-            K = (float(nu @ np.r_[Oi, D[2]]) - ca.dot(ca.DM(nu), ca.mtimes(R.T, Ck - p))) / (Rk - rc)
+            K = (float(nu @ np.r_[Oi, D[2]])
+                 - ca.dot(ca.DM(nu), ca.mtimes(R.T, Ck - p))) / (Rk - rc)
             rg = ca.sqrt(g[0] ** 2 + g[1] ** 2)
             psi = ca.atan2(g[0], g[1])
             # Clamped just inside ±1: no crossing gives the nearest point, with a finite slope

@@ -37,6 +37,7 @@ from kneeopt.implant.stability import (TEST_DOF, ImplantEquilibriumError, Implan
                                        solve_implant,
                                        state_at)
 from kneeopt.implant.targets import Target
+from kneeopt.io.cache import BoundedCache
 
 #: Appendix C's default compressive load, N.
 DEFAULT_LOAD_N = 2000.0
@@ -265,6 +266,9 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
                              "can match it. Fix: check the target's motion")
         kp = gains.proportional / b if gains.kp is None else gains.kp
         ki = gains.loop_gain / (b * gains.dt) if gains.ki is None else gains.ki
+    # More compression means more resistance in the loaded direction: the error is taken
+    # along the target's sign, so that an external (negative) torque target works the same.
+    direction = 1.0 if target.load[int(np.argmax(np.abs(target.load)))] >= 0 else -1.0
     C, integral, t = gains.default_load, 0.0, 0.0
     prev = base
     log, comp, states, lost = [], [], [], (None, "")
@@ -283,7 +287,7 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
                 lost = (j, f"a contact left the insert's footprint at {C:.0f} N")
                 break
             prev = st
-            e = (L - st.reaction[i]) / rng
+            e = direction * (L - st.reaction[i]) / rng
             log.append((t, j, L, st.reaction[i], e, C))
             t += gains.dt
             if j == 0 and _is_reference(target):
@@ -292,7 +296,12 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
                 break
             integral += e * gains.dt
             last_C = C
-            C = max(0.0, gains.default_load * (1 + kp * e + ki * integral))
+            # Clamped at 0 (Appendix C) and at MAX_LOAD_N (the NLP's bound), with the integral
+            # held there (anti-windup) so that a target out of reach cannot run away.
+            C_new = gains.default_load * (1 + kp * e + ki * integral)
+            if not 0.0 <= C_new <= MAX_LOAD_N:
+                integral -= e * gains.dt
+            C = min(MAX_LOAD_N, max(0.0, C_new))
         if lost[0] is not None:
             break
         comp.append(prev.compression)
@@ -303,7 +312,7 @@ def match_pi(knee: ImplantKnee, target: Target, gains: PIGains = PIGains(), free
     return _unreachable(knee, res, raise_unreachable)
 
 
-_NLP = {}
+_NLP = BoundedCache(16)
 
 
 def _nlp_solver(knee, K, dof, i, fi, smoothness, flexion):
@@ -330,9 +339,12 @@ def _nlp_solver(knee, K, dof, i, fi, smoothness, flexion):
             f += ((r[i] - P[5, j]) / P[6, j]) ** 2
         f += smoothness * ca.sumsqr(Cs[1:] - Cs[:-1])
         nlp = {"x": ca.vertcat(ca.vec(W), Cs), "p": ca.vec(P), "f": f, "g": ca.vertcat(*g)}
+        # Not expanded to SX: that evaluates about 1.5x faster but takes seconds and about
+        # 0.5 GB to build per curve, which a study of 140 curves cannot afford.
         _NLP[key] = ca.nlpsol("match", "ipopt", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
             "ipopt.max_iter": 500})
+        _NLP.trim()
     return _NLP[key]
 
 

@@ -3,16 +3,17 @@
 Chapter 4 keeps the posterior capsule (PCAP), the medial and lateral collateral ligaments (MCL,
 LCL), the anterolateral structure (ALS), the popliteofibular ligament (PFL) and, with CR
 designs, the posterior cruciate ligament (PCL), calibrated to a natural knee. kneeopt takes
-them from its own natural knee (:func:`kneeopt.knee.reference_knee.reference_knee`: Table A.1
-attachments, the mechanism's isometric fibres, zero-load lengths by the dissertation's rule on
-the passive motion) with the same law (Eqn 2.1), so an implanted and a natural knee differ only
-by what the surgery changes, except the zero-load lengths: a surgeon balances the soft tissue
-to the implant, so each kept fibre's L₀ follows the dissertation's rule on the implant's own
-passive path (its seated poses under a light compression, 0–120°): (1 − 1 %) × its longest
-length there, slack or barely tight in passive motion. The implant frames are the natural knee's S_f and S_t (neutral
-alignment, joint line kept: the bundled designs put the dwell points at the tibial origin's
-height and the distal femoral points 20 mm below the femoral origin, as the natural knee sits
-at extension), so the attachments carry over unchanged.
+their attachments and stiffnesses from its own natural knee
+(:func:`kneeopt.knee.reference_knee.reference_knee`: Table A.1 and the mechanism's isometric
+fibres) with the same law (Eqn 2.1). The zero-load lengths are the implant's own: a surgeon
+balances the soft tissue to the implant, so each kept fibre's L₀ follows the dissertation's
+rule on the implant's passive path (its seated poses under a light compression, 0–120°),
+(1 − 1 %) × its longest length there: slack or barely tight in passive motion.
+
+The implant frames are the natural knee's S_f and S_t (neutral alignment, joint line kept:
+the bundled designs put the dwell points at the tibial origin's height and the distal femoral
+points 20 mm below the femoral origin, as the natural knee sits at extension), so the
+attachments carry over unchanged.
 
 Which Table A.1 fibres stand for which structure (:data:`STRUCTURES`) is this project's
 mapping: the capsule's three fibres are the PCAP; the four mid-third lateral capsular fibres

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kneeopt.errors import KneeoptError
+from kneeopt.io.cache import BoundedCache
 from kneeopt.frames import joint_transform, joint_transform_symbolic, side_sign
 from kneeopt.implant.contact import active_arcs, arc_centres, overclosure_symbolic
 from kneeopt.implant.designs import CONDYLES, CamPost, ImplantDesign
@@ -181,7 +182,9 @@ def cam_post_symbolic(cam: CamPost, R, p, width=CAM_WIDTH_M):
     return [ca.if_else(c[1] - cam.cam_radius < cam.post_height, d, -1.0)]
 
 
-_CACHE = {}
+#: CasADi functions and solvers per knee (and active arcs), least recently used dropped first:
+#: a study builds a set per configuration and flexion.
+_CACHE = BoundedCache(96)
 _N_PRM = 1 + 3 + 6 + 9 + 3 + 1 + 6 + 7 * _N_FRICTION
 
 

@@ -2,8 +2,8 @@
 
 The dissertation took torque–rotation and force–displacement curves of cadaveric natural
 knees under compression from the literature: anterior drawer 0–200 N and internal/external
-torque 0–15 or 20 N·m at 40° and 90° under 900 N (Ahmed 1987), internal torque 0–4.903 N·m at
-full extension under 734 N (Hsieh & Walker 1976). Those curves are not public in a form we
+torque 0–15 or 20 N·m at 40° and 90° under 900 N (Ahmed 1987), internal torque 0–4.903 N·m
+at full extension under 734 N (Hsieh & Walker 1976). Those curves are not public in a form we
 can bundle (only figures), so kneeopt's targets are its own natural knee
 (:func:`kneeopt.knee.reference_knee.reference_knee`) under the same compression and loads:
 MODEL OUTPUT, labelled as such in the file (``data/natural_knee_targets.csv``, written by

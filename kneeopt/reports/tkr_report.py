@@ -204,7 +204,8 @@ def comparisons(matches: dict, method="nlp") -> dict:
         for d in designs:
             pairs["ps_vs_cr"].append(((d, "PS", True, False, t), (d, "CR", True, True, t)))
             if ie:
-                pairs["cr_without_pcl"].append(((d, "CR", True, False, t), (d, "CR", True, True, t)))
+                pairs["cr_without_pcl"].append(((d, "CR", True, False, t),
+                                                (d, "CR", True, True, t)))
     out = {}
     for key, plist in pairs.items():
         pct, skipped, rows = [], 0, []
