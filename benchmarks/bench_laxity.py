@@ -47,7 +47,8 @@ def main():
     print(f"laxity battery, {len(BATTERY_FLEXION_DEG)} flexions x 6 loads: {t_battery:.2f} s "
           "(best of 3; goal < 5 s)")
 
-    fun = eqm._functions(knee.shape_key)[0]
+    # The same residual (called through its buffers) for kneeopt and the baseline.
+    fun = eqm._numeric(knee.shape_key)
     times_k, times_b, iters_b, fails_b = [], [], [], 0
     for (k, t, mag), case in res.cases.items():
         w = res.reference[k]

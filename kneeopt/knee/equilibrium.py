@@ -303,6 +303,23 @@ def _functions(key):
     return _CACHE[key]
 
 
+_NUMERIC = {}
+
+
+def _numeric(key):
+    """The residual-and-Jacobian function of one model shape for numerical solving, called
+    through its buffers (:mod:`kneeopt.io.casadi_buffers`; the Function itself stays in
+    :func:`_functions` for the calibration NLP, which embeds it in its own graph)."""
+    if key not in _NUMERIC:
+        from kneeopt.io.casadi_buffers import FastFunction
+
+        fns = _functions(key)
+        fun = FastFunction(fns[0])
+        _RESIDUAL_OF[id(fun)] = FastFunction(fns[6])
+        _NUMERIC[key] = fun
+    return _NUMERIC[key]
+
+
 @dataclass(frozen=True)
 class Equilibrium:
     """A solved equilibrium (SI; vectors in S_f unless named otherwise).
@@ -509,7 +526,7 @@ def _continue(model, flexion, z, load, lam_from_to, weight_from_to, tol, what, m
               gravity=GRAVITY_DOWN_SF, hold_target=(0.0, 0.0, 0.0)):
     """Continuation of the load (and weight) fraction; returns (z, iterations, steps, r)."""
     fns = _functions(model.shape_key)
-    fun, flow = fns[0], fns[4]
+    fun, flow = _numeric(model.shape_key), fns[4]
     (l0, l1), (w0, w1) = lam_from_to, weight_from_to
     s, ds, iters, steps, r = 0.0, 1.0, 0, 0, None
     halvings = 0
@@ -568,7 +585,7 @@ def weight_only(model: KneeModel, flexion, tol=1e-9, max_step_deg=5.0, gravity=G
         grid += list(np.linspace(a, b, n + 1)[1:])
     grid = np.array(grid)
     passive = solve_tf(model.mechanism, grid, model.mechanism_start).x
-    fun = _functions(model.shape_key)[0]
+    fun = _numeric(model.shape_key)
     kw = dict(gravity=gravity, hold_target=hold_target)
     z, iters, steps, _ = _continue(model, 0.0, np.r_[passive[0], 0.0], Load(), (0.0, 0.0),
                                    (0.0, 1.0), tol, "tibial weight", **kw)
@@ -652,7 +669,7 @@ def solve_equilibrium(model: KneeModel, flexion: float, load: Load = None, start
                                  (0.0, 0.0), (0.0, 1.0), tol, f"{what} (tibial weight)",
                                  gravity=gravity, hold_target=hold_target)
         iters, steps = it, st
-    fun = _functions(model.shape_key)[0]
+    fun = _numeric(model.shape_key)
     if np.any(load.vector()[[0, 1, 2, 6, 7, 8]] != 0):
         z, it, st, r = _continue(model, flexion, z, load, (0.0, 1.0), (1.0, 1.0), tol, what,
                                  gravity=gravity, hold_target=hold_target)

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from kneeopt.frames import joint_transform
 from kneeopt.knee.equilibrium import (EquilibriumError, Load, _continue, _functions, _is_stable,
-                                      _solve_stable, generalized_forces, passive_pose)
+                                      _numeric, _solve_stable, generalized_forces, passive_pose)
 from kneeopt.knee.mechanism import PF_COORDINATES, TFMotion, pf_coupling
 from kneeopt.leg.inverse_dynamics import coupled_state
 
@@ -127,7 +127,7 @@ def loaded_squat(knee, pf, pf_start, leg, coupling, motion, loads, step_deg=2.5,
         flexor = bool(id_torque[k] > 0)      # positive = flexion demanded (CONVENTIONS sign)
         model = models["flexion_torque" if flexor else "ligament"]
         fns = _functions(model.shape_key)
-        fun, flow = fns[0], fns[4]
+        fun, flow = _numeric(model.shape_key), fns[4]
         if z is not None and flexor != FLEX[-1]:
             z = np.r_[z[:5], 0.0]           # the hold changes kind: its magnitude restarts
         pin.forwardKinematics(leg.model, data, st.q[k])
