@@ -37,6 +37,7 @@ import numpy as np
 
 from kneeopt.errors import KneeoptError
 from kneeopt.io.cache import BoundedCache
+from kneeopt.io.casadi_buffers import FastFunction
 from kneeopt.frames import joint_transform, joint_transform_symbolic, side_sign
 from kneeopt.implant.contact import active_arcs, arc_centres, overclosure_symbolic
 from kneeopt.implant.designs import CONDYLES, CamPost, ImplantDesign
@@ -248,11 +249,12 @@ def _functions(knee: ImplantKnee, arcs=None):
     P = U + D - W
     reaction = ca.gradient(P, w)
     q = ca.vertcat(th, w[0], w[1], t[0], t[1], side_sign(knee.side) * t[2])
-    out = (ca.Function("implant_reaction", [w, prm], [reaction]),
-           ca.Function("implant_report", [w, prm],
-                       [q, ca.vertcat(*deltas), ca.horzcat(*points), ca.horzcat(*normals),
-                        tension]),
-           w, prm, P)
+    gen = ca.Function("implant_reaction", [w, prm], [reaction])
+    rep = ca.Function("implant_report", [w, prm],
+                      [q, ca.vertcat(*deltas), ca.horzcat(*points), ca.horzcat(*normals),
+                       tension])
+    # The Functions (for the matching NLP's graph) and their buffer-called twins (numeric).
+    out = (gen, rep, w, prm, P, FastFunction(gen), FastFunction(rep))
     _CACHE[key] = out
     return out
 
@@ -311,7 +313,7 @@ def _nlp(knee, free, arcs=None):
     if ck not in _CACHE:
         import casadi as ca
 
-        _, _, ws, ps, P = _functions(knee, arcs)
+        _, _, ws, ps, P = _functions(knee, arcs)[:5]
         xs = ca.SX.sym("xs", len(free))
         wfix = ca.SX.sym("wfix", 5)
         scale = np.array([1.0 if i < 2 else 0.01 for i in free])   # rad and 10 mm
@@ -319,9 +321,9 @@ def _nlp(knee, free, arcs=None):
                           for i in range(5)])
         f = ca.substitute(P, ca.vertcat(ws, ps), ca.vertcat(ww, ps))
         g = ca.gradient(f, xs)
-        newton = (ca.Function("implant_newton", [xs, ca.vertcat(wfix, ps)],
-                              [g, ca.hessian(f, xs)[0]]),
-                  ca.Function("implant_energy", [xs, ca.vertcat(wfix, ps)], [f]))
+        newton = (FastFunction(ca.Function("implant_newton", [xs, ca.vertcat(wfix, ps)],
+                                           [g, ca.hessian(f, xs)[0]])),
+                  FastFunction(ca.Function("implant_energy", [xs, ca.vertcat(wfix, ps)], [f])))
         _CACHE[ck] = (ca.nlpsol("implant", "ipopt", {"x": xs, "f": f,
                                                      "p": ca.vertcat(wfix, ps)},
                                 {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -340,7 +342,7 @@ def _minimise(newton, x, p, scale, tol, max_iter=40, polish=False):
     return the last iterate instead, for a start that is already converged)."""
     grad_hess, energy = newton
     x = np.array(x, float)
-    f0 = float(energy(x, p))
+    f0 = float(energy(x, p)[0][0, 0])
     for _ in range(max_iter):
         g, H = (np.array(v) for v in grad_hess(x, p))
         g = g.ravel()
@@ -362,7 +364,7 @@ def _minimise(newton, x, p, scale, tol, max_iter=40, polish=False):
         dx *= min(1.0, MAX_NEWTON_STEP / np.abs(dx).max())
         t, slope = 1.0, float(g @ dx)
         for _ in range(30):
-            f1 = float(energy(x + t * dx, p))
+            f1 = float(energy(x + t * dx, p)[0][0, 0])
             if f1 <= f0 + 1e-4 * t * slope or abs(f1 - f0) <= 1e-15 * max(1.0, abs(f0)):
                 break
             t *= 0.5
@@ -434,7 +436,7 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
         if name not in TEST_DOF:
             raise ValueError(f"fixed: unknown degree of freedom '{name}'; use {TEST_DOF}")
     arcs = arc_key(knee, flexion)
-    gen, rep, _, _, _ = _functions(knee, arcs)
+    gen = _functions(knee, arcs)[5]
     q = (seated_start(knee, flexion, compression) if start is None
          else np.array(start, float))
     q[0] = flexion
@@ -489,12 +491,12 @@ def state_at(knee, flexion: float, compression: float, u, frame, internal_torque
     prm = parameters(knee, flexion, compression, (R0, p0), internal_torque, anterior_force)
     w = np.asarray(u, float).copy()
     arcs = arc_key(knee, flexion)
-    Q = np.array(_functions(knee, arcs)[0](w, prm)).ravel()
+    Q = np.array(_functions(knee, arcs)[5](w, prm)).ravel()
     return _state(knee, w, prm, Q, (R0, p0), {}, arcs)
 
 
 def _state(knee, w, prm, Q, frame, fixed, arcs=None) -> ImplantState:
-    rep = _functions(knee, arcs)[1]
+    rep = _functions(knee, arcs)[6]
     flexion, compression, internal_torque, anterior_force, friction = (
         float(prm[0]), float(prm[1]), float(prm[2]), float(prm[3]), float(prm[22]))
     qq, deltas, pts, nrm, ten = (np.array(v) for v in rep(w, prm))
