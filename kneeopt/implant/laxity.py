@@ -17,7 +17,6 @@ pose: the insert under the compression alone with every degree of freedom free.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,17 +159,3 @@ def _load_step(knee, flexion, compression, held, test, v0, v1, prev, base, frict
                      friction, depth - 1)
     return _load_step(knee, flexion, compression, held, test, 0.5 * (v0 + v1), v1, mid, base,
                       friction, depth - 1)
-
-
-def describe(curve: LaxityCurve) -> str:
-    """One line for logs and summaries (file-boundary units)."""
-    f = math.degrees(curve.flexion)
-    text = f"{curve.test} {curve.control} control at {f:g} deg, {curve.compression:g} N"
-    if curve.dislocated_at is None:
-        return text
-    v = curve.dislocated_at
-    if curve.control == "displacement":
-        v, unit = (math.degrees(v), "deg") if curve.test == "IE" else (v * 1e3, "mm")
-    else:
-        unit = "N·m" if curve.test == "IE" else "N"
-    return f"{text}: dislocated at {v:g} {unit} ({curve.reason})"

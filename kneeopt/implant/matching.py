@@ -136,12 +136,6 @@ class MatchResult:
     lost_reason: str = ""
 
     @property
-    def peak_compression(self) -> float:
-        """Compression at the target's peak load (the dissertation's comparison point); NaN
-        if the implant was lost before it."""
-        return float(self.compression[int(np.argmax(np.abs(self.target.load)))])
-
-    @property
     def matched(self) -> int:
         """Number of target points followed (from the first)."""
         return len(self.target.load) if self.lost_at is None else self.lost_at
@@ -360,8 +354,6 @@ def match_nlp(knee: ImplantKnee, target: Target, free=FREE, smoothness=1e-6, sta
         Initial guess (e.g. a PI result); default the natural test's compression at every
         point and the prescribed poses from the seated one.
     """
-    import casadi as ca
-
     t0 = time.perf_counter()
     base, dof, i, held = _setup(knee, target, free)
     fi = [TEST_DOF.index(n) for n in free if n != dof]

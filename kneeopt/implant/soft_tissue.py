@@ -56,14 +56,6 @@ def _natural_fibres(side: str) -> FibreSet:
     return reference_knee(side=side).fibres
 
 
-def structure_of(fibre: str) -> str:
-    """The :data:`STRUCTURES` key a fibre belongs to."""
-    for k, names in STRUCTURES.items():
-        if fibre in names:
-            return k
-    raise KeyError(fibre)
-
-
 def passive_path(design, flexion_deg=PASSIVE_PATH_DEG, seating=SEATING_N, side="right"):
     """Seated poses of the bare implant (all DOF free under ``seating`` N of compression),
     continued along ``flexion_deg``: (K, 6) joint coordinates (rad, m)."""

@@ -10,8 +10,9 @@ internal torque about the tibial axis (its work is T γ, the rotation being the 
 the sequence).
 
 Loads on the insert, each with a potential, so that an equilibrium is a stationary point of the
-total potential in the free degrees of freedom, found by Ipopt with CasADi's exact Hessian and
-then checked (the free generalized forces must vanish):
+total potential in the free degrees of freedom, found by damped Newton with CasADi's exact
+Hessian (Ipopt where Newton does not settle) and then checked (the free generalized forces
+must vanish):
 
 * condylar contacts (:mod:`kneeopt.implant.contact`, F = k δ², potential k δ₊³ / 3);
 * the PS cam on the post (:func:`cam_post_symbolic`, the same law);

@@ -15,11 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kneeopt.implant.laxity import TESTS, displacement_sweep, load_sweep
+from kneeopt.implant.laxity import displacement_sweep, load_sweep
 from kneeopt.implant.matching import MatchError, PIGains, match_nlp, match_pi
 from kneeopt.implant.soft_tissue import implant_soft_tissue
 from kneeopt.implant.stability import ImplantKnee
-from kneeopt.implant.targets import NATURAL_TESTS
 from kneeopt.io.tables import replace_directory_atomic, write_text_atomic
 
 #: The validation rig (Chapter 4.2.1): constant compression, flexion angles, IE (deg) and AP
@@ -50,8 +49,8 @@ class Configuration:
     knee: ImplantKnee
 
 
-def configuration(designs: dict, name: str, kind: str, ligaments=True, pcl=True,
-                  friction_free=True) -> Configuration:
+def configuration(designs: dict, name: str, kind: str, ligaments=True,
+                  pcl=True) -> Configuration:
     """The implanted knee of design ``name`` in form ``kind`` with the soft tissue asked for."""
     if (name, kind) not in designs:
         known = ", ".join(sorted({n for n, _ in designs}))
@@ -559,11 +558,3 @@ def run_study(designs: dict, targets: dict, method="nlp", laxity=True, progress=
                 progress(done, total)
     return results, matches, errors, {"total_s": time.perf_counter() - t0,
                                       "configurations": len(configs)}
-
-
-def default_targets_names():
-    """Names of the dissertation's natural tests (:data:`kneeopt.implant.targets.NATURAL_TESTS`)."""
-    return tuple(NATURAL_TESTS)
-
-
-__all__ = ["TESTS", "run_study", "write_study", "run_laxity", "run_match", "comparisons"]
