@@ -398,7 +398,7 @@ def parameters(knee, flexion, compression, frame, internal_torque=0.0, anterior_
                  np.asarray(R0).ravel(order="F"), p0, friction, fr]
 
 
-def test_frame(knee, q) -> tuple:
+def rig_frame(knee, q) -> tuple:
     """The test frame (R₀, p₀) of a pose ``q`` (6,): the tibia's axes and origin in S_f."""
     knee = _as_knee(knee)
     return joint_transform(*q, knee.side)
@@ -418,7 +418,7 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
     internal_torque, anterior_force : float
         Applied by the rig, N·m and N.
     start : array (6,), optional
-        Initial pose (:data:`COORDINATES`); default :func:`default_start`.
+        Initial pose (:data:`COORDINATES`); default :func:`seated_start`.
     frame : (R₀, p₀), optional
         Test frame; default that of ``start`` (so translations are displacements from it).
     friction : float
@@ -442,7 +442,7 @@ def solve_implant(knee, flexion: float, compression: float, fixed: dict = None,
          else np.array(start, float))
     q[0] = flexion
     if frame is None:
-        frame = test_frame(knee, q)
+        frame = rig_frame(knee, q)
     R0, p0 = (np.asarray(a, float) for a in frame)
     _, p = joint_transform(*q, knee.side)
     w = np.r_[q[1], q[2], R0.T @ (p - p0)]
