@@ -240,18 +240,51 @@ def _grid(n):
     return int(math.ceil(n / cols)), cols
 
 
+def _styles(cfgs):
+    """Colour per design, line style per soft tissue, a dot marker for PS: (style function,
+    legend handles)."""
+    from matplotlib.lines import Line2D
+
+    designs = sorted({c.design for c in cfgs})
+    colour = {d: f"C{k % 10}" for k, d in enumerate(designs)}
+
+    def style(cfg):
+        ls = (":" if not cfg.ligaments else "-." if cfg.kind == "CR" and not cfg.pcl else "-")
+        return dict(color=colour[cfg.design], ls=ls, marker="o" if cfg.kind == "PS" else None,
+                    ms=2, lw=1)
+
+    handles = [Line2D([], [], color=colour[d], label=d) for d in designs] + [
+        Line2D([], [], color="grey", ls="-", label="ligaments"),
+        Line2D([], [], color="grey", ls=":", label="no ligaments"),
+        Line2D([], [], color="grey", ls="-.", label="CR, no PCL"),
+        Line2D([], [], color="grey", marker="o", ms=3, label="PS"),
+        Line2D([], [], color="k", marker="x", ls="", label="dislocation")]
+    return style, handles
+
+
+def _legend(fig, axes, n_used, handles, extra=()):
+    spare = list(axes.flat)[n_used:]
+    for ax in spare:
+        ax.axis("off")
+    if spare:
+        spare[0].legend(handles=list(extra) + handles, fontsize=6, loc="center")
+    else:
+        fig.legend(handles=list(extra) + handles, fontsize=6, loc="outside right center")
+
+
 def plot_laxity(path, results: dict, targets: dict):
     """Fig. 4.6-style: load-control laxity at the natural compressions, per test, one line per
     configuration, the natural knee's curve in black, an ``x`` where the implant dislocated."""
     plt = _plt()
     names = list(targets)
-    r, c = _grid(len(names))
+    style, handles = _styles(list(results))
+    r, c = _grid(len(names) + 1)
     fig, axes = plt.subplots(r, c, figsize=(3.2 * c, 2.8 * r), constrained_layout=True,
                              squeeze=False)
     for ax, name in zip(axes.flat, names):
         t = targets[name]
         sx, ux = (math.degrees(1), "deg") if t.dof == "IE" else (1e3, "mm")
-        ax.plot(t.load, t.motion * sx, "k-", lw=2, label="natural knee (model)")
+        ax.plot(t.load, t.motion * sx, "k-", lw=2)
         for cfg, res in results.items():
             curve = next(cv for cv in res["load"] if cv.flexion == t.flexion
                          and cv.compression == t.compression and cv.test == t.dof
@@ -259,16 +292,18 @@ def plot_laxity(path, results: dict, targets: dict):
             n = len(curve.states)
             x = np.r_[0.0, curve.applied[:n]]
             y = np.r_[0.0, curve.measured[:n]] * sx
-            (ln,) = ax.plot(x, y, "-", lw=1, label=cfg.label)
+            st = style(cfg)
+            ax.plot(x, y, **st)
             if curve.dislocated_at is not None:
-                ax.plot(x[-1], y[-1], "x", color=ln.get_color(), ms=8)
+                ax.plot(x[-1], y[-1], "x", color=st["color"], ms=7)
         ax.set_title(f"{name} ({t.compression:g} N)", fontsize=8)
         ax.set_xlabel("IE torque (N·m)" if t.dof == "IE" else "AP force (N)", fontsize=8)
         ax.set_ylabel(f"{'internal rotation' if t.dof == 'IE' else 'anterior translation'} "
                       f"({ux})", fontsize=8)
-    for ax in list(axes.flat)[len(names):]:
-        ax.axis("off")
-    axes.flat[0].legend(fontsize=5)
+    from matplotlib.lines import Line2D
+
+    _legend(fig, axes, len(names), handles,
+            [Line2D([], [], color="k", lw=2, label="natural knee (model)")])
     fig.suptitle("Laxity at the natural knee's compression (x: dislocation)", fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -279,11 +314,14 @@ def plot_compression(path, matches: dict, targets: dict, method="nlp"):
     against the target load; the natural test's compression dashed."""
     plt = _plt()
     names = list(targets)
-    r, c = _grid(len(names))
+    r, c = _grid(len(names) + 1)
     fig, axes = plt.subplots(r, c, figsize=(3.2 * c, 2.8 * r), constrained_layout=True,
                              squeeze=False)
-    design_names = sorted({cfg.design for cfg, _ in matches})
-    colour = {d: f"C{k % 10}" for k, d in enumerate(design_names)}
+    cfgs = []
+    for cfg, _ in matches:
+        if cfg not in cfgs:
+            cfgs.append(cfg)
+    style, handles = _styles(cfgs)
     for ax, name in zip(axes.flat, names):
         t = targets[name]
         for (cfg, tn), res in matches.items():
@@ -292,25 +330,12 @@ def plot_compression(path, matches: dict, targets: dict, method="nlp"):
             m = res[method]
             ok = m.reachable.copy()
             ok[0] = False
-            ls = (":" if not cfg.ligaments else "-." if cfg.kind == "CR" and not cfg.pcl
-                  else "-")
-            ax.plot(np.abs(t.load[ok]), m.compression[ok], ls, color=colour[cfg.design],
-                    marker="o" if cfg.kind == "PS" else None, ms=2, lw=1)
+            ax.plot(np.abs(t.load[ok]), m.compression[ok], **style(cfg))
         ax.axhline(t.compression, color="k", ls="--", lw=0.8)
         ax.set_title(name, fontsize=8)
         ax.set_xlabel("|IE torque| (N·m)" if t.dof == "IE" else "AP force (N)", fontsize=8)
         ax.set_ylabel("compression needed (N)", fontsize=8)
-    for ax in list(axes.flat)[len(names):]:
-        ax.axis("off")
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], color=colour[d], label=d) for d in design_names] + [
-        Line2D([], [], color="grey", ls="-", label="ligaments"),
-        Line2D([], [], color="grey", ls=":", label="no ligaments"),
-        Line2D([], [], color="grey", ls="-.", label="CR, no PCL"),
-        Line2D([], [], color="grey", marker="o", ms=3, label="PS")]
-    spare = list(axes.flat)[len(names):]
-    (spare[0] if spare else axes.flat[0]).legend(handles=handles, fontsize=6, loc="center")
+    _legend(fig, axes, len(names), handles[:-1])
     fig.suptitle("Compressive load to match natural-knee stability (dashed: natural test; "
                  "lines end where the implant is lost)", fontsize=9)
     fig.savefig(path, dpi=120)
@@ -321,22 +346,28 @@ def plot_displacement(path, results: dict):
     """The validation rig (667 N): reaction against prescribed IE rotation / AP translation at
     0° and 15°, an ``x`` where a sweep dislocated."""
     plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(8, 6), constrained_layout=True)
+    style, handles = _styles(list(results))
+    fig, axes = plt.subplots(2, 3, figsize=(10, 6), constrained_layout=True, squeeze=False)
+    panels = [axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]]
     for cfg, res in results.items():
-        for k, curve in enumerate(res["displacement"]):
-            ax = axes.flat[k]
+        for ax, curve in zip(panels, res["displacement"]):
             sx = math.degrees(1) if curve.test == "IE" else 1e3
             n = len(curve.states)
             x, y = np.r_[0.0, curve.applied[:n] * sx], np.r_[0.0, curve.measured[:n]]
-            (ln,) = ax.plot(x, y, lw=1, label=cfg.label)
+            st = style(cfg)
+            ax.plot(x, y, **st)
             if curve.dislocated_at is not None:
-                ax.plot(x[-1], y[-1], "x", color=ln.get_color(), ms=8)
+                ax.plot(x[-1], y[-1], "x", color=st["color"], ms=7)
             ax.set_title(f"{curve.test} at {math.degrees(curve.flexion):g} deg, "
                          f"{curve.compression:g} N", fontsize=8)
             ax.set_xlabel("internal rotation (deg)" if curve.test == "IE"
                           else "anterior translation (mm)", fontsize=8)
             ax.set_ylabel("IE torque (N·m)" if curve.test == "IE" else "AP force (N)", fontsize=8)
-    axes.flat[0].legend(fontsize=5)
+    for ax in (axes[0, 2], axes[1, 2]):
+        ax.axis("off")
+    axes[0, 2].legend(handles=handles, fontsize=6, loc="center")
+    fig.suptitle("Validation rig: the reaction under prescribed motion (x: dislocation)",
+                 fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
