@@ -560,9 +560,10 @@ def cmd_tkr(args):
               "targets": args.targets or "data/natural_knee_targets.csv",
               "method": args.method, "tests": list(targets), "kp": args.kp, "ki": args.ki}
     if args.action == "study":
+        inputs["friction"] = args.friction
         results, matches, errors, timing = run_study(
             designs, targets, args.method, laxity=not args.no_laxity, gains=gains,
-            progress=Progress("tkr study"))
+            progress=Progress("tkr study"), friction=args.friction)
     else:
         if not args.design:
             raise ImplantError(f"tkr {args.action} needs --design (one of "
@@ -999,8 +1000,9 @@ def build_parser():
     s.add_argument("--kp", type=float, help="PI proportional gain (default: tuned per run)")
     s.add_argument("--ki", type=float, help="PI integral gain, 1/s (default: tuned per run)")
     s.add_argument("--friction", type=float, default=0.0,
-                   help="Coulomb coefficient on the condyles for tkr laxity (the dissertation: "
-                   "0.04; default 0)")
+                   help="Coulomb coefficient on the condyles in the laxity sweeps of tkr laxity "
+                   "and tkr study (the dissertation: 0.04; default 0; the matching is "
+                   "frictionless)")
     s.add_argument("--no-laxity", action="store_true", help="study: skip the laxity sweeps")
     s.add_argument("--out", required=True, help="output directory (written as a whole)")
     s.add_argument("--overwrite", action="store_true", help="replace an existing --out")

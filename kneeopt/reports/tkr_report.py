@@ -566,16 +566,16 @@ def write_study(out, results: dict, matches: dict, targets: dict, designs: dict,
 
 
 def run_study(designs: dict, targets: dict, method="nlp", laxity=True, progress=None,
-              configs=None, gains: PIGains = PIGains()):
-    """Every configuration × every target (and the laxity sweeps): (results, matches, errors,
-    timing)."""
+              configs=None, gains: PIGains = PIGains(), friction=0.0):
+    """Every configuration × every target (and the laxity sweeps, with Coulomb ``friction``
+    on the condyles; the matching is frictionless): (results, matches, errors, timing)."""
     t0 = time.perf_counter()
     configs = study_configurations(designs) if configs is None else configs
     total = len(configs) * (len(targets) + (1 if laxity else 0))
     done, results, matches, errors = 0, {}, {}, []
     for cfg in configs:
         if laxity:
-            results[cfg] = run_laxity(cfg, targets)
+            results[cfg] = run_laxity(cfg, targets, friction=friction)
             done += 1
             if progress:
                 progress(done, total)
