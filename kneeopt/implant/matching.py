@@ -337,6 +337,10 @@ def _nlp_solver(knee, K, dof, i, fi, smoothness, flexion):
         # 0.5 GB to build per curve, which a study of 140 curves cannot afford.
         _NLP[key] = ca.nlpsol("match", "ipopt", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+            # Equilibria to 1e-8 N / N·m; near a zero objective Ipopt would otherwise go on
+            # to ~35 iterations chasing its 1e-12 on the dual, stopping when it cannot.
+            "ipopt.constr_viol_tol": 1e-8, "ipopt.acceptable_tol": 1e-9,
+            "ipopt.acceptable_constr_viol_tol": 1e-8, "ipopt.acceptable_iter": 3,
             "ipopt.max_iter": 500})
         _NLP.trim()
     return _NLP[key]
