@@ -585,12 +585,13 @@ def cmd_tkr(args):
             results[cfg] = run_laxity(cfg, targets, friction=args.friction)
         else:
             from kneeopt.implant.matching import MatchError
+            from kneeopt.implant.stability import ImplantEquilibriumError
 
             progress = Progress(f"tkr match {args.design} {args.kind}")
             for k, (name, t) in enumerate(targets.items()):
                 try:
                     matches[(cfg, name)] = run_match(cfg, t, args.method, gains)
-                except MatchError as e:
+                except (MatchError, ImplantEquilibriumError) as e:
                     errors.append(str(e))
                 progress(k + 1, len(targets))
         timing = {"total_s": time.perf_counter() - t0, "configurations": 1}

@@ -473,6 +473,10 @@ def test_tkr_laxity_match_and_study_commands(tmp_path, capsys):
     rows = list(_csv.DictReader(open(lax / "laxity.csv")))
     first = [r for r in rows if r["test"] == "IE" and r["control"] == "displacement"][0]
     assert float(first["ie_rotation_deg"]) == pytest.approx(1.0) and first["flexion_deg"] == "0"
+    assert float(first["ie_torque_Nm"]) > 0.1                 # the rig's reaction
+    loaded = [r for r in rows if r["test"] == "IE" and r["control"] == "load"][0]
+    assert float(loaded["ie_torque_Nm"]) == pytest.approx(4.903 / 10, rel=1e-6)   # applied
+    assert float(loaded["ie_rotation_deg"]) > 0
     assert (lax / "fig_laxity_natural_loads.png").is_file()
     assert "Traditional laxity" in (lax / "summary.md").read_text()
 

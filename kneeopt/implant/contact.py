@@ -60,7 +60,8 @@ def insert_zones(c: Condyle):
 
 
 #: Newton steps refining each interior contact candidate along its arc (see
-#: :func:`overclosure_symbolic`); two make the depth exact to round-off at implant rotations.
+#: :func:`overclosure_symbolic`); one makes the depth exact to 0.05 µm against a brute-force
+#: search at rotations to 20° (each step costs expression size, and so solve time).
 NEWTON_STEPS = 1
 
 

@@ -64,9 +64,11 @@ class PIGains:
         dissertation tuned its gains per test, from the rig's sensitivity ∂r/∂C at the
         target's peak point (two solves): with b = C₀ (∂r/∂C) / range the closed loop of one
         increment has the proportional and integral loop gains ``p = b K_p`` and
-        ``g = b K_i dt``, set to :attr:`proportional` and :attr:`loop_gain` (stable for
-        p < 1, g < 2 (1 + p); the sensitivity is smaller at the lower points, so they settle
-        more slowly but never overshoot).
+        ``g = b K_i dt``, set to :attr:`proportional` and :attr:`loop_gain`. One increment
+        then maps the error as y₊ = (1 − p − g) y − p y₋₁, stable for p < 1 and
+        0 < g < 2 (1 − p) (Jury); the defaults 0.3 and 0.7 are well inside. The sensitivity is
+        smaller at the lower points, so they settle more slowly, the error alternating in sign
+        as it decays (one root of the map is always negative).
     dt : float
         Time per increment, s.
     increments : int
@@ -220,9 +222,13 @@ def _unreachable(knee, result: MatchResult, raise_unreachable: bool) -> MatchRes
         pts = ", ".join(f"{t.motion[j] * scale:.3g} {unit} (target {t.load[j]:.4g}, reached "
                         f"{result.reaction[j]:.4g} at {result.compression[j]:.0f} N)"
                         for j in bad[:4])
+        C = result.compression[bad]
         why = ("the implant alone resists more than the natural knee even without compression"
-               if np.any(result.compression[bad] < 1.0) else
-               f"no compression up to {MAX_LOAD_N:g} N resists enough")
+               if np.any(C < 1.0) else
+               f"no compression up to {MAX_LOAD_N:g} N resists enough"
+               if np.any(C > 0.99 * MAX_LOAD_N) else
+               "not matched to 1e-3 of the load range (for the PI: more increments or other "
+               "gains)")
         raise MatchError(f"{knee.label}, target '{t.name}' ({result.method}): unreachable at "
                          f"{len(bad)} of {n} points: {pts}: {why}. Fix: match a shorter range "
                          "of the target (fewer points), or another design")

@@ -23,7 +23,7 @@ must vanish):
   Δs_t the tangential slip of the insert's material point there (regularised over
   :data:`FRICTION_SLIP_M`): the minimiser of each step then balances a friction force of
   magnitude μ N opposing the slip. It needs load stepping (``previous``), as the dissertation's
-  quasi-static runs do; the first step of a sweep has no friction.
+  quasi-static runs do; a solve without ``previous`` (the seat) has no friction.
 
 On a prescribed degree of freedom the generalized force is the reaction the rig applies (the
 measured torque or force in displacement control).
@@ -542,8 +542,9 @@ def cam_gap(knee, q) -> float:
 
 def engagement_flexion(design, seating=50.0, side="right", step_deg=1.0) -> float:
     """Flexion (rad) at which the cam of a PS ``design`` first reaches the post along the
-    seated path of its CR form (same articular geometry, no cam), by bisection of
-    :func:`cam_gap`; raises ValueError if it never engages by 130°."""
+    seated path of its CR form (same articular geometry, no cam): :func:`cam_gap` in
+    ``step_deg`` steps, interpolated linearly where it changes sign; raises ValueError if it
+    never engages by 130°."""
     from dataclasses import replace as _replace
 
     cr = ImplantKnee(_replace(design, kind="CR", cam_post=None), None, side)

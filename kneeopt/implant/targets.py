@@ -12,8 +12,10 @@ MODEL OUTPUT, labelled as such in the file (``data/natural_knee_targets.csv``, w
 File format (CSV, ``#`` comments): ``test, flexion_deg, compression_N, ie_torque_Nm,
 ap_force_N, ie_rotation_deg, tibial_ap_mm, adduction_deg, tibial_ml_mm``, one row per load
 step, motions from the pose under the compression alone; ``test`` starts with ``IE`` or ``AP``
-(the tested degree of freedom). The AP translation is along the tibial x axis of that pose,
-as the implant rig's test frame (:mod:`kneeopt.implant.stability`).
+(the tested degree of freedom). The AP translation is along the tibial x axis of that pose;
+the implant rig prescribes it along the tibial x axis of the seated insert
+(:mod:`kneeopt.implant.stability`), the same direction to within the insert's seated tilt
+(below 0.2°).
 """
 
 from __future__ import annotations

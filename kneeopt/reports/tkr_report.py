@@ -18,7 +18,7 @@ import numpy as np
 from kneeopt.implant.laxity import displacement_sweep, load_sweep
 from kneeopt.implant.matching import MatchError, PIGains, match_nlp, match_pi
 from kneeopt.implant.soft_tissue import implant_soft_tissue
-from kneeopt.implant.stability import ImplantKnee
+from kneeopt.implant.stability import ImplantEquilibriumError, ImplantKnee
 from kneeopt.io.tables import replace_directory_atomic, write_text_atomic
 
 #: The validation rig (Chapter 4.2.1): constant compression, flexion angles, IE (deg) and AP
@@ -103,7 +103,10 @@ def _laxity_rows(cfg, curves, control):
         for st in c.states:
             rows.append((cfg.label, c.test, control, math.degrees(c.flexion), c.compression,
                          math.degrees(st.u[1] - c.base.u[1]), (st.u[2] - c.base.u[2]) * 1e3,
-                         st.reaction[1], st.reaction[2], int(st.dislocated)))
+                         # the insert's resistance on the DOF: the rig's reaction plus the
+                         # applied load (one of the two is zero on a tested DOF)
+                         st.reaction[1] + st.loads["internal_torque"],
+                         st.reaction[2] + st.loads["anterior_force"], int(st.dislocated)))
         if c.dislocated_at is not None:
             rows.append((cfg.label, c.test, control, math.degrees(c.flexion), c.compression,
                          math.nan, math.nan, math.nan, math.nan, 1))
@@ -116,9 +119,9 @@ LAXITY_HEADER = ("configuration,test,control,flexion_deg,compression_N,ie_rotati
 
 def laxity_text(results: dict) -> str:
     """CSV of :func:`run_laxity` results ``{Configuration: result}``: one row per solved step
-    (rotation and AP displacement from the seated pose; the rig's IE torque and AP force on
-    the held or loaded degrees of freedom; under load control the applied load is the one
-    on the tested DOF). A row of NaN with ``dislocated = 1`` marks where a sweep stopped."""
+    (rotation and AP displacement from the seated pose; IE torque and AP force on those
+    degrees of freedom: the rig's reaction where they are prescribed or held, the applied load
+    where it is applied). A row of NaN with ``dislocated = 1`` marks where a sweep stopped."""
     lines = [LAXITY_HEADER]
     for cfg, res in results.items():
         for control in ("displacement", "load"):
@@ -514,7 +517,8 @@ def write_study(out, results: dict, matches: dict, targets: dict, designs: dict,
             md += ["", "Each pair differs in the compared property only (same test, same "
                    "other settings); a pair is compared at the highest target point both "
                    "follow, and skipped when either implant cannot follow the target's first "
-                   "step or needs no compression there.", ""]
+                   "step or the reference (the second of the pair) needs no compression "
+                   "there.", ""]
         if results:
             md += ["## Traditional laxity", "",
                    f"Validation rig: {VALIDATION_LOAD_N:g} N, IE rotation to "
@@ -575,15 +579,18 @@ def run_study(designs: dict, targets: dict, method="nlp", laxity=True, progress=
     done, results, matches, errors = 0, {}, {}, []
     for cfg in configs:
         if laxity:
-            results[cfg] = run_laxity(cfg, targets, friction=friction)
+            try:
+                results[cfg] = run_laxity(cfg, targets, friction=friction)
+            except ImplantEquilibriumError as e:      # e.g. the insert cannot even seat
+                errors.append(f"{cfg.label}, laxity: {e}")
             done += 1
             if progress:
                 progress(done, total)
         for name, t in targets.items():
             try:
                 matches[(cfg, name)] = run_match(cfg, t, method, gains)
-            except MatchError as e:
-                errors.append(str(e))
+            except (MatchError, ImplantEquilibriumError) as e:
+                errors.append(f"{cfg.label}, {name}: {e}")
             done += 1
             if progress:
                 progress(done, total)
