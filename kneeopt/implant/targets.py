@@ -20,7 +20,6 @@ the implant rig prescribes it along the tibial x axis of the seated insert
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from kneeopt.errors import DataFileError
+from kneeopt.io.tables import cell_number, read_text_rows
 
 #: The dissertation's natural-knee tests: name -> (dof, flexion deg, compression N, peak load
 #: N·m or N, source of the conditions). Which of "15 or 20 N·m" goes with which flexion the
@@ -127,41 +127,15 @@ def read_targets(path=None) -> dict:
 
         path = resources.data_file("natural_knee_targets.csv")
     path = Path(path)
-    try:
-        lines = [(i + 1, ln) for i, ln in enumerate(path.read_text().splitlines())
-                 if ln.strip() and not ln.lstrip().startswith("#")]
-    except FileNotFoundError:
-        raise DataFileError(path, "file not found", "check the path") from None
-    if not lines:
-        raise DataFileError(path, "empty file", "give a header and rows")
-    head = [h.strip() for h in next(csv.reader([lines[0][1]]))]
-    missing = [c for c in COLUMNS[:7] if c not in head]
-    if missing:
-        raise DataFileError(path, f"missing column(s) {', '.join(missing)}",
-                            "the header needs " + ", ".join(COLUMNS[:7]), line=lines[0][0])
+    _, rows, _ = read_text_rows(path, COLUMNS[:7], "the header needs " + ", ".join(COLUMNS[:7]))
     groups = {}
-    for ln, text in lines[1:]:
-        cells = [c.strip() for c in next(csv.reader([text]))]
-        if len(cells) != len(head):
-            raise DataFileError(path, f"{len(cells)} fields where the header has {len(head)}",
-                                "give every row one value per column", line=ln)
-        row = dict(zip(head, cells))
+    for ln, row in rows:
         name = row["test"]
         dof = name.split("_")[0].upper()
         if dof not in ("IE", "AP"):
             raise DataFileError(path, f"test '{name}' does not start with IE or AP",
                                 "name the test IE_... or AP_...", line=ln, column="test")
-        vals = {}
-        for c in COLUMNS[1:7]:
-            try:
-                vals[c] = float(row[c])
-            except ValueError:
-                raise DataFileError(path, f"'{row[c]}' is not a number", "write a decimal number",
-                                    line=ln, column=c) from None
-            if not math.isfinite(vals[c]):
-                raise DataFileError(path, f"value is {row[c]} (not finite)",
-                                    "fill the gap; kneeopt does not guess missing data",
-                                    line=ln, column=c)
+        vals = {c: cell_number(path, ln, c, row[c]) for c in COLUMNS[1:7]}
         groups.setdefault(name, []).append((ln, dof, vals))
     out = {}
     for name, rows in groups.items():

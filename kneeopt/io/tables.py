@@ -208,6 +208,57 @@ def _to_table(path, header, data, in_degrees, line_of_row):
     return Table(str(path), cols, heads, tuple(line_of_row))
 
 
+def read_text_rows(path, required=(), fix=None):
+    """Rows of a CSV whose columns may hold text (fibre names, test labels), which
+    :func:`read_table` (numeric columns only) cannot take: ``(header, rows, header_line)``
+    with rows ``[(line, {column: cell})]``, cells stripped, ``#`` comment and blank lines
+    skipped.
+
+    Raises
+    ------
+    DataFileError
+        Missing file, no header, a ``required`` column missing (``fix`` says what the header
+        needs), a row with the wrong number of fields: naming the file and line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text().splitlines()
+    except FileNotFoundError:
+        raise DataFileError(path, "file not found", "check the path") from None
+    numbered = [(i + 1, ln) for i, ln in enumerate(text)
+                if ln.strip() and not ln.lstrip().startswith("#")]
+    if not numbered:
+        raise DataFileError(path, "no header row", fix or "write a header line and data rows")
+    header_line = numbered[0][0]
+    header = [h.strip() for h in next(csv.reader([numbered[0][1]]))]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise DataFileError(path, f"missing column(s) {', '.join(missing)}",
+                            fix or f"the header needs {', '.join(required)}", line=header_line)
+    rows = []
+    for line, ln in numbered[1:]:
+        cells = [c.strip() for c in next(csv.reader([ln]))]
+        if len(cells) != len(header):
+            raise DataFileError(path, f"{len(cells)} fields where the header has {len(header)}",
+                                "give every row one value per column", line=line)
+        rows.append((line, dict(zip(header, cells))))
+    return header, rows, header_line
+
+
+def cell_number(path, line, column, text) -> float:
+    """The number in one cell of a :func:`read_text_rows` row; DataFileError naming the line
+    and column for text or a non-finite value."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise DataFileError(path, f"'{text}' is not a number", "write a decimal number",
+                            line=line, column=column) from None
+    if not math.isfinite(v):
+        raise DataFileError(path, f"value is {text} (not finite)", "fill the gap; kneeopt does "
+                            "not guess missing data", line=line, column=column)
+    return v
+
+
 def refuse_existing(paths, overwrite=False):
     """Raise :class:`FileExistsError` for the first of ``paths`` that exists, unless ``overwrite``.
 

@@ -20,7 +20,6 @@ in passive motion — the result reports each fibre's largest passive strain.
 
 from __future__ import annotations
 
-import csv
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from kneeopt.errors import DataFileError, KneeoptError
+from kneeopt.io.tables import cell_number, read_text_rows
 from kneeopt.knee.equilibrium import KneeModel, Load, _functions
 from kneeopt.knee.laxity import clinical_load, laxity_of, laxity_symbolic
 from kneeopt.knee.ligaments import ISOMETRIC
@@ -66,46 +66,30 @@ def read_targets(path) -> LaxityTargets:
     target). The format of ``kneeopt laxity``'s
     laxity.csv, so a run's output is a valid target file."""
     path = Path(path)
-    # A text column (the test) rules out kneeopt.io.tables.read_table, which is numeric.
-    try:
-        lines = [(i + 1, ln) for i, ln in enumerate(path.read_text().splitlines())
-                 if ln.strip() and not ln.startswith("#")]
-    except FileNotFoundError:
-        raise DataFileError(path, "file not found", "check the path") from None
-    if not lines:
-        raise DataFileError(path, "empty file", "give a header and rows")
-    head = [h.strip() for h in next(csv.reader([lines[0][1]]))]
-    for c in ("knee_flexion_deg", "test", "load_N_or_Nm"):
-        if c not in head:
-            raise DataFileError(path, f"missing column '{c}'", "the header needs knee_flexion_deg,"
-                                " test, load_N_or_Nm and target columns", line=lines[0][0])
+    # Text rows: the test column is a label.
+    head, rows, head_line = read_text_rows(path, ("knee_flexion_deg", "test", "load_N_or_Nm"),
+                                           "the header needs knee_flexion_deg, test, "
+                                           "load_N_or_Nm and target columns")
     cols = [c for c in TARGET_COLUMNS if c in head]
     if not cols:
         raise DataFileError(path, "no target column", "give at least one of "
-                            + ", ".join(TARGET_COLUMNS), line=lines[0][0])
+                            + ", ".join(TARGET_COLUMNS), line=head_line)
     flex, tests, loads, vals = [], [], [], []
-    for ln, text in lines[1:]:
-        row = dict(zip(head, [c.strip() for c in next(csv.reader([text]))]))
-        t = row.get("test", "").upper()
+    for ln, row in rows:
+        t = row["test"].upper()
         if t not in ("AP", "AA", "IE"):
-            raise DataFileError(path, f"test '{row.get('test')}'", "use AP, AA or IE", line=ln,
+            raise DataFileError(path, f"test '{row['test']}'", "use AP, AA or IE", line=ln,
                                 column="test")
-        try:
-            f, ld = float(row["knee_flexion_deg"]), float(row["load_N_or_Nm"])
-        except (KeyError, ValueError):
-            raise DataFileError(path, "flexion or load is not a number", "give numbers",
-                                line=ln) from None
-        if not (np.isfinite(f) and np.isfinite(ld)) or f < 0 or ld == 0:
+        f = cell_number(path, ln, "knee_flexion_deg", row["knee_flexion_deg"])
+        ld = cell_number(path, ln, "load_N_or_Nm", row["load_N_or_Nm"])
+        if f < 0 or ld == 0:
             raise DataFileError(path, f"flexion {f}, load {ld}", "give flexion >= 0 and a "
                                 "non-zero load", line=ln)
         v = np.full(5, np.nan)
         for c in cols:
-            if row.get(c, "") not in ("", "nan"):
-                try:
-                    v[list(TARGET_COLUMNS).index(c)] = float(row[c]) * TARGET_COLUMNS[c]
-                except ValueError:
-                    raise DataFileError(path, f"'{row[c]}' is not a number", "give a number or "
-                                        "leave it empty", line=ln, column=c) from None
+            if row[c] not in ("", "nan"):      # empty: not a target
+                v[list(TARGET_COLUMNS).index(c)] = (cell_number(path, ln, c, row[c])
+                                                    * TARGET_COLUMNS[c])
         flex.append(np.radians(f))
         tests.append(t)
         loads.append(ld)

@@ -22,7 +22,6 @@ for zero-load lengths on a given passive motion.
 
 from __future__ import annotations
 
-import csv
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -30,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from kneeopt.errors import DataFileError, KneeoptError
+from kneeopt.io.tables import cell_number, read_text_rows
 
 #: The strain where the law turns linear is 2 ε_l; ε_l from the dissertation (Eqn 2.1).
 EPSILON_L = 0.03
@@ -204,40 +204,11 @@ def read_table_a1(path=None, errata=True) -> FibreSet:
 
         path = resources.data_file("ligaments_table_a1.csv")
     path = Path(path)
-    # Not kneeopt.io.tables.read_table: that reader takes numeric columns only, and this table
-    # is keyed by a text column (the fibre name).
-    try:
-        text = path.read_text().splitlines()
-    except FileNotFoundError:
-        raise DataFileError(path, "file not found", "check the path") from None
-    numbered = [(i + 1, line) for i, line in enumerate(text)
-                if line.strip() and not line.lstrip().startswith("#")]
-    if not numbered:
-        raise DataFileError(path, "no header row", f"give the columns {', '.join(_COLUMNS)}")
-    header_line, header = numbered[0][0], next(csv.reader([numbered[0][1]]))
-    header = [h.strip() for h in header]
-    missing = [c for c in _COLUMNS if c not in header]
-    if missing:
-        raise DataFileError(path, f"missing column(s) {', '.join(missing)}",
-                            f"the header needs {', '.join(_COLUMNS)}", line=header_line)
+    # Text rows: the table is keyed by a text column (the fibre name).
+    _, rows, _ = read_text_rows(path, _COLUMNS)
     names, values = [], []
-    for line_no, line in numbered[1:]:
-        row = [c.strip() for c in next(csv.reader([line]))]
-        if len(row) != len(header):
-            raise DataFileError(path, f"{len(row)} fields, header has {len(header)}",
-                                "give one value per column", line=line_no)
-        rec = dict(zip(header, row))
-        nums = []
-        for c in _COLUMNS[1:]:
-            try:
-                v = float(rec[c])
-            except ValueError:
-                raise DataFileError(path, f"'{rec[c]}' is not a number", "give a number",
-                                    line=line_no, column=c) from None
-            if not np.isfinite(v):
-                raise DataFileError(path, f"value {rec[c]}", "give a finite number",
-                                    line=line_no, column=c)
-            nums.append(v)
+    for line_no, rec in rows:
+        nums = [cell_number(path, line_no, c, rec[c]) for c in _COLUMNS[1:]]
         if rec["name"] in names:
             raise DataFileError(path, f"fibre '{rec['name']}' appears twice", "rename one",
                                 line=line_no, column="name")
