@@ -8,9 +8,10 @@ is the unknown: the one at which the rig's reaction (IE torque or AP force) equa
 knee's load there. Two ways, which must agree:
 
 * :func:`match_pi` — the dissertation's Appendix C: a proportional–integral controller drives
-  the compression in quasi-static increments, ``C = C₀ (1 + K_p e + K_i ∫e dt)`` clamped at 0,
-  with ``e`` the error between target and measured load normalised by the target's range
-  (positive when the implant resists too little) and C₀ = 2000 N as in Appendix C; each point
+  the compression in quasi-static increments, ``C = C₀ (1 + K_p e + K_i ∫e dt)`` clamped at 0
+  as in Appendix C (and at :data:`MAX_LOAD_N`, with the integral held at either bound), with
+  ``e`` the error between target and measured load normalised by the target's range (positive
+  when the implant resists too little in the target's direction) and C₀ = 2000 N; each point
   is held until the error settles, and every increment is logged;
 * :func:`match_nlp` — one CasADi NLP over the whole curve: the compression profile and the
   free coordinates of every point are the variables, each point's equilibrium (the free
