@@ -70,20 +70,24 @@ def seat(knee, flexion: float, compression: float, start=None) -> ImplantState:
     return solve_implant(knee, flexion, compression, {}, start=start)
 
 
-def _check(test):
+def rig_setup(knee, flexion: float, compression: float, test: str, free=FREE,
+              base: ImplantState = None):
+    """The rig for ``test`` ('IE' or 'AP'): (seated state, tested DOF name, its index in
+    TEST_DOF, the held DOF {name: value at the seat}); every DOF neither tested nor ``free``
+    is held where the insert seated."""
     if test not in TESTS:
         raise ValueError(f"test '{test}': use one of {', '.join(TESTS)}")
-    return TESTS[test][0]
+    dof = TESTS[test][0]
+    base = seat(knee, flexion, compression) if base is None else base
+    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
+    return base, dof, TEST_DOF.index(dof), held
 
 
 def displacement_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str,
                        values, free=FREE, friction=0.0, base: ImplantState = None) -> LaxityCurve:
     """Prescribe ``values`` (rad for IE, m for AP; increasing from the seated pose) and measure
     the rig's reaction (internal torque N·m, anterior force N)."""
-    dof = _check(test)
-    base = seat(knee, flexion, compression) if base is None else base
-    i = TEST_DOF.index(dof)
-    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
+    base, dof, i, held = rig_setup(knee, flexion, compression, test, free, base)
     states, meas, prev, at, why = [], [], base, None, ""
     for v in np.asarray(values, float):
         fixed = dict(held, **{dof: base.u[i] + v})
@@ -110,10 +114,7 @@ def load_sweep(knee: ImplantKnee, flexion: float, compression: float, test: str,
                free=FREE, friction=0.0, base: ImplantState = None) -> LaxityCurve:
     """Apply ``values`` (internal torque N·m for IE, anterior force N for AP) and measure the
     motion from the seated pose (rad, m); stops at the first dislocation."""
-    dof = _check(test)
-    base = seat(knee, flexion, compression) if base is None else base
-    i = TEST_DOF.index(dof)
-    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
+    base, dof, i, held = rig_setup(knee, flexion, compression, test, free, base)
     states, meas, prev, at, why = [], [], base, None, ""
     last = 0.0
     for v in np.asarray(values, float):

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from kneeopt.errors import KneeoptError
-from kneeopt.implant.laxity import FREE, TESTS, seat
+from kneeopt.implant.laxity import FREE, TESTS, rig_setup
 from kneeopt.implant.stability import (TEST_DOF, ImplantEquilibriumError, ImplantKnee,
                                        _N_PRM, _functions, arc_key, parameters,
                                        solve_implant,
@@ -145,13 +145,7 @@ class MatchResult:
 
 
 def _setup(knee: ImplantKnee, target: Target, free=FREE):
-    if target.dof not in TESTS:
-        raise ValueError(f"target '{target.name}': dof '{target.dof}', use IE or AP")
-    dof = TESTS[target.dof][0]
-    i = TEST_DOF.index(dof)
-    base = seat(knee, target.flexion, target.compression)
-    held = {n: base.u[k] for k, n in enumerate(TEST_DOF) if n not in free and n != dof}
-    return base, dof, i, held
+    return rig_setup(knee, target.flexion, target.compression, target.dof, free)
 
 
 def _prescribed(base, dof, i, held, motion):
