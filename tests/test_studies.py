@@ -4,8 +4,10 @@ samples; failed samples recorded as rows; the three studies and their commands.
 
 Small studies and 2 workers throughout (the machine has 2 cores)."""
 
+import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -166,25 +168,28 @@ def test_resume_refuses_another_study(reference):
         laxity_mc.laxity_monte_carlo(reference.directory, **STUDY, workers=0, progress=False)
 
 
-@pytest.fixture
-def cluster(tmp_path):
-    """A Dask scheduler and two worker processes on 127.0.0.1, started here and stopped at
-    the end: (address, processes)."""
+@contextlib.contextmanager
+def dask_cluster(directory, *worker_args, nworkers=2):
+    """A Dask scheduler and ``nworkers`` worker processes on 127.0.0.1 (``dask scheduler``,
+    ``dask worker ... worker_args``), stopped on exit; yields the scheduler's address."""
     dask = str(Path(sys.executable).parent / "dask")
-    info = tmp_path / "scheduler.json"
+    info = Path(directory) / "scheduler.json"
+    # The scheduler unpickles task graphs too: both import the tests' study models.
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        filter(None, [str(ROOT / "tests"), os.environ.get("PYTHONPATH")]))}
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
                                "--no-dashboard", "--scheduler-file", str(info)],
                               start_new_session=True, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
+                              stderr=subprocess.DEVNULL, env=env)]
     try:
         deadline = time.monotonic() + 60
         while not info.is_file() or not info.read_text().strip():
             assert procs[0].poll() is None and time.monotonic() < deadline
             time.sleep(0.1)
         address = json.loads(info.read_text())["address"]
-        procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", "2",
-                                       "--nthreads", "1", "--no-dashboard"],
-                                      start_new_session=True, cwd=tmp_path,
+        procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", str(nworkers),
+                                       "--nthreads", "1", "--no-dashboard", *worker_args],
+                                      start_new_session=True, cwd=directory, env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         yield address
     finally:
@@ -196,6 +201,13 @@ def cluster(tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A Dask scheduler and two worker processes on 127.0.0.1: its address."""
+    with dask_cluster(tmp_path) as address:
+        yield address
 
 
 def test_existing_cluster_equals_local(reference, cluster, tmp_path):
@@ -224,6 +236,68 @@ def test_existing_cluster_equals_local(reference, cluster, tmp_path):
                                         chunk_size=1, progress=kill_one)
     assert killed and lost.failed == 0 and lost.computed == 24
     pd.testing.assert_frame_equal(numbers(lost.results), numbers(reference.results))
+
+
+def test_workers_with_other_versions_are_refused(tmp_path):
+    """A worker whose kneeopt is another version: the study is refused before anything is
+    written, naming the worker, the package and both versions; and a task reaching such a
+    worker (one that joined after the check) fails instead of computing."""
+    from distributed import Client
+
+    from study_models import DoublingModel
+
+    preload = tmp_path / "other_kneeopt.py"
+    preload.write_text("import kneeopt\nkneeopt.__version__ = '0.0.0+other'\n")
+    here = engine.package_versions()["kneeopt"]
+    with dask_cluster(tmp_path, "--preload", str(preload), nworkers=1) as address:
+        with pytest.raises(StudyError, match=rf"--scheduler {address}: 1 of 1 workers run "
+                           rf"other versions .*tcp://[^:]+:\d+: kneeopt 0\.0\.0\+other "
+                           rf"\(here {re.escape(here)}\).*Fix: install kneeopt"):
+            laxity_mc.laxity_monte_carlo(tmp_path / "x", samples=2, scheduler=address,
+                                         progress=False)
+        assert not (tmp_path / "x").exists()
+        with Client(address, set_as_default=False) as client:
+            task = client.submit(engine.run_chunk, DoublingModel(), [0], [{"x": 1.0}], 1,
+                                 engine.package_versions(), pure=False)
+            with pytest.raises(StudyError, match=r"worker tcp://.* has kneeopt 0\.0\.0\+other"):
+                task.result()
+            # Without the client's versions (the serial path), the same task computes.
+            plain = client.submit(engine.run_chunk, DoublingModel(), [0], [{"x": 1.0}], 1,
+                                  pure=False)
+            assert plain.result()[0][0]["y"] == 2.0
+
+
+def test_version_mismatch_lists_each_package():
+    want = {"kneeopt": "0.1.0", "numpy": "2.4.6", "casadi": "3.8.2"}
+    assert engine.version_mismatch(want, dict(want)) == ""
+    assert engine.version_mismatch(want, {**want, "numpy": "2.4.5", "casadi": None}) == (
+        "numpy 2.4.5 (here 2.4.6), casadi None (here 3.8.2)")
+    assert set(engine.package_versions()) >= {"kneeopt", "python", *engine.MATCHED_PACKAGES}
+
+
+def test_a_chunk_that_kills_its_workers_is_split_and_only_the_killer_fails():
+    """Dask's KilledWorker on a chunk (here: its worker dies on the first try, as with
+    allowed-failures = 0): the engine runs the chunk's samples one by one, and only the sample
+    that kills its worker again is a failed row; the others have their numbers, including a
+    bystander that Dask blamed for being queued on the dying worker (with one worker and
+    Dask's default worker saturation, sample 3 is: it fails without the isolated rerun)."""
+    import dask
+
+    from study_models import DoublingModel
+
+    inputs = [{"x": float(i)} for i in range(4)]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        eng = engine.DaskEngine(workers=1)
+        try:
+            done = list(eng.run(DoublingModel(crash_at=2.0), [[0, 1, 2, 3]], inputs, 1))
+        finally:
+            eng.close()
+    assert sorted(idx for idx, _, _ in done) == [[0], [1], [2], [3]]    # split, one by one
+    rows = {r["sample"]: r for _, chunk, _ in done for r in chunk}
+    assert [rows[i]["status"] for i in range(4)] == ["ok", "ok", "failed", "ok"]
+    assert [rows[i]["y"] for i in (0, 1, 3)] == [0.0, 2.0, 6.0]
+    assert "killed every worker that ran it" in rows[2]["error"]
+    assert "KilledWorker" in rows[2]["error"]
 
 
 def test_unreachable_scheduler_is_named_and_nothing_written(monkeypatch, tmp_path):

@@ -25,15 +25,18 @@ A *study* (:mod:`~kneeopt.studies.laxity_mc`, :mod:`~kneeopt.studies.tkr_sweep`,
 finished chunk as a Parquet part (:mod:`~kneeopt.studies.results`), and merges the parts when
 all are in. A sample that raises is a row with ``status='failed'`` and its error; a worker
 lost while running a chunk is replaced by Dask and its chunk run again, and a chunk that keeps
-killing workers (Dask's ``KilledWorker``) is split into single samples so that only the one
-that kills them is recorded as failed. Interrupted (Ctrl-C, SIGTERM, a kill), the study keeps
+killing workers (Dask's ``KilledWorker``) is split into single samples, and those still
+blamed run again one at a time at the end, so that only the one that kills them is recorded
+as failed. Interrupted (Ctrl-C, SIGTERM, a kill), the study keeps
 its finished chunks: ``resume=True`` runs only the samples missing.
 
 Engines: ``workers=N`` (default: the cores this process may use) starts a ``LocalCluster`` of
 N worker processes with one thread each (the solvers hold the GIL, and one BLAS thread each,
 as Dask's nanny sets); ``scheduler="tcp://HOST:PORT"`` runs on an existing cluster (``dask
 scheduler``, ``dask worker``) whose workers can import kneeopt at this version and read the
-study's input files (the same paths: a shared filesystem); ``workers=0`` runs in this process
+study's input files (the same paths: a shared filesystem; the versions of kneeopt and of
+:data:`MATCHED_PACKAGES` are checked on every worker at the start and by every task, and a
+mismatch is refused, naming the worker and the package); ``workers=0`` runs in this process
 without Dask (the reference for the others, and for debugging). A script that starts a
 ``LocalCluster`` must guard its top level with ``if __name__ == "__main__":`` (Dask starts its
 workers by spawning Python processes that import the script's main module).
@@ -75,6 +78,10 @@ SAVE_EVERY_S = 5.0
 CONNECT_TIMEOUT_S = 10.0
 #: How long a scheduler without workers is waited for, s.
 WAIT_FOR_WORKERS_S = 60.0
+#: Distributions whose versions every worker must share with the client: each changes the
+#: numbers (kneeopt's model, its solvers, their arithmetic), so a worker with another
+#: version would break "the same seed gives the same numbers".
+MATCHED_PACKAGES = ("pin", "casadi", "proxsuite", "numpy", "scipy")
 
 
 def model_key(model) -> str:
@@ -103,6 +110,7 @@ class StudyCache(WorkerPlugin):
         self._contexts = OrderedDict()
         #: Models built by this process so far (each costs a ``setup()``).
         self.builds = 0
+        self._versions = None
 
     def setup(self, worker):
         """Called by the worker when the plugin is registered: nothing is built yet."""
@@ -127,6 +135,37 @@ class StudyCache(WorkerPlugin):
     def __len__(self):
         return len(self._contexts)
 
+    def versions(self) -> dict:
+        """This worker process's :func:`package_versions` (read once, then kept)."""
+        if self._versions is None:
+            self._versions = package_versions()
+        return self._versions
+
+
+def package_versions() -> dict:
+    """{name: version} of kneeopt, Python (major.minor) and :data:`MATCHED_PACKAGES` in
+    this process (None for a package that is not installed)."""
+    import importlib.metadata as md
+    import platform
+
+    import kneeopt
+
+    out = {"kneeopt": kneeopt.__version__,
+           "python": ".".join(platform.python_version_tuple()[:2])}
+    for name in MATCHED_PACKAGES:
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def version_mismatch(expected: dict, found: dict) -> str:
+    """``'kneeopt 0.2 (here 0.1), numpy ...'`` for every package whose version in ``found``
+    differs from ``expected``; ``''`` when they all agree."""
+    return ", ".join(f"{name} {found.get(name)} (here {want})"
+                     for name, want in expected.items() if found.get(name) != want)
+
 
 def _this_worker():
     """(the Dask worker running this task, its cache), creating the cache there if the
@@ -140,10 +179,20 @@ def _this_worker():
     return worker, cache
 
 
-def run_chunk(model, indices, inputs, run: int):
+def run_chunk(model, indices, inputs, run: int, versions=None):
     """The Dask task: evaluate samples ``indices`` (their ``inputs``) of ``model`` on this
-    worker, with its cached context. Returns (rows, tables) as :func:`evaluate_chunk`."""
+    worker, with its cached context. Returns (rows, tables) as :func:`evaluate_chunk`.
+
+    ``versions`` (the client's :func:`package_versions`): a worker with other versions (one
+    that joined after the study's check) raises :class:`StudyError`, so the chunk's samples
+    are failed rows saying which package differs, not numbers from other code."""
     worker, cache = _this_worker()
+    if versions is not None:
+        differ = version_mismatch(versions, cache.versions())
+        if differ:
+            raise StudyError(f"worker {worker.address} has {differ}. Fix: install the "
+                             "client's kneeopt and its pinned dependencies on that worker, "
+                             "then run the study again with --resume --retry-failed")
     return evaluate_chunk(model, cache, indices, inputs, run, worker.address)
 
 
@@ -250,6 +299,9 @@ class DaskEngine:
         from distributed import Client, LocalCluster
 
         self.cluster, self.client, self.futures = None, None, []
+        #: The client's package_versions() each task checks its worker against (an
+        #: existing cluster only: a local cluster runs this environment).
+        self.versions = None
         if scheduler:
             try:
                 self.client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s",
@@ -260,6 +312,7 @@ class DaskEngine:
                                  "give its address (tcp://HOST:PORT), or leave --scheduler "
                                  "out to run on this machine") from None
             self._wait_for_workers(scheduler)
+            self._check_versions(scheduler)
         else:
             n = available_cores() if workers is None else int(workers)
             dashboard = ":0" if _has_bokeh() else None
@@ -286,38 +339,79 @@ class DaskEngine:
                              f"{scheduler}` (in the environment where kneeopt is installed)"
                              ) from None
 
+    def _check_versions(self, scheduler):
+        """Refuse a cluster whose workers run other versions of kneeopt or of
+        :data:`MATCHED_PACKAGES` than this client (Dask itself only warns)."""
+        here = package_versions()
+        found = self.client.run(package_versions)
+        differ = {w: d for w, v in sorted(found.items()) if (d := version_mismatch(here, v))}
+        if differ:
+            self.client.close()
+            listed = "; ".join(f"{w}: {d}" for w, d in differ.items())
+            raise StudyError(f"--scheduler {scheduler}: {len(differ)} of {len(found)} workers "
+                             f"run other versions than this client ({listed}). The same study "
+                             "must run the same code everywhere to give the same numbers. "
+                             f"Fix: install kneeopt {here['kneeopt']} with its pinned "
+                             "dependencies in the workers' environment (pip install of this "
+                             "checkout), then restart them") from None
+        self.versions = here
+
     def run(self, model, chunks, inputs, run):
-        """Submit every chunk; yield (chunk indices, rows, tables) as each finishes. A chunk
-        whose task keeps killing workers is split into single samples; a single sample that
-        does is a failed row."""
+        """Submit every chunk; yield (chunk indices, rows, tables) as each finishes.
+
+        A chunk whose task keeps killing workers (``KilledWorker``) is split into single
+        samples. Dask blames every task that was on a dying worker, so a single sample with
+        ``KilledWorker`` may be a bystander of the one that kills: such suspects run again at
+        the end, one at a time with nothing else of the study on the cluster, and only a
+        sample that still kills its workers then is a failed row."""
         from distributed import KilledWorker, as_completed
 
         tag = uuid.uuid4().hex[:8]
+        pending, suspects = {}, []
 
         def submit(idx):
             f = self.client.submit(run_chunk, model, idx, [inputs[i] for i in idx], run,
-                                   key=f"kneeopt-{tag}-{idx[0]}-{len(idx)}", pure=False)
+                                   self.versions, key=f"kneeopt-{tag}-{idx[0]}-{len(idx)}",
+                                   pure=False)
             self.futures.append(f)
             pending[f.key] = idx
             return f
 
-        pending = {}
         queue = as_completed([submit(idx) for idx in chunks], loop=self.client.loop)
         for future in queue:
             idx = pending.pop(future.key)
             try:
-                rows, tables = future.result()
-            except KilledWorker as e:
+                rows, tables = self._outcome(future, idx, inputs, run, KilledWorker)
+            except KilledWorker:
                 if len(idx) > 1:
                     for i in idx:
                         queue.add(submit([i]))
-                    continue
+                else:
+                    suspects.append(idx)
+                continue
+            yield idx, rows, tables
+        for idx in suspects:                  # alone now: only the sample itself is blamed
+            future = submit(idx)
+            pending.pop(future.key)
+            try:
+                rows, tables = self._outcome(future, idx, inputs, run, KilledWorker)
+            except KilledWorker as e:
                 rows, tables = _failed_rows(idx, inputs, run, f"the sample killed every "
                                             f"worker that ran it ({_describe(e)})"), {}
-            except Exception as e:              # the task itself failed (not a sample)
-                rows, tables = _failed_rows(idx, inputs, run, _describe(e)), {}
-            future.release()
             yield idx, rows, tables
+
+    @staticmethod
+    def _outcome(future, idx, inputs, run, killed):
+        """(rows, tables) of a finished chunk task; a task that raised (not a sample: those
+        are rows already) gives failed rows; ``killed`` (``KilledWorker``) propagates."""
+        try:
+            return future.result()
+        except killed:
+            raise
+        except Exception as e:              # the task itself failed (not a sample)
+            return _failed_rows(idx, inputs, run, _describe(e)), {}
+        finally:
+            future.release()
 
     def close(self):
         """Cancel this study's tasks; stop the local cluster."""
@@ -420,10 +514,12 @@ def _now() -> str:
 
 
 def _versions() -> dict:
+    """The versions study.json records: :func:`package_versions`, Python's in full, and the
+    engine's and the result files' libraries."""
     import importlib.metadata as md
 
-    out = {"kneeopt": __version__, "python": sys.version.split()[0]}
-    for name in ("numpy", "casadi", "dask", "distributed", "pyarrow", "pandas"):
+    out = {**package_versions(), "python": sys.version.split()[0]}
+    for name in ("dask", "distributed", "pyarrow", "pandas"):
         try:
             out[name] = md.version(name)
         except md.PackageNotFoundError:
