@@ -10,7 +10,8 @@ both sides ``REPEATS`` times and prints the median per frame with the range [min
   differentiates the coordinates itself, so kneeopt's figure is also given with the motion's
   quintic-spline differentiation included. kneeopt: the per-frame path
   (``generalized_forces``, one ``pin.rnea`` per frame) and the batched one
-  (``batch_generalized_forces``) on the larger count. The earlier measurement, OpenSim's
+  (``batch_generalized_forces``, its compiled backend loaded before timing, and its numpy
+  backend) on the larger count. The earlier measurement, OpenSim's
   InverseDynamicsSolver called from Python per frame, is kept for reference.
 * **lengths + moment arms** of the ten muscles about four coordinates, per muscle and frame
   (kneeopt ``muscle_kinematics`` against OpenSim's GeometryPath from Python).
@@ -19,7 +20,8 @@ both sides ``REPEATS`` times and prints the median per frame with the range [min
   criterion 1e-4 and at 1e-8 (the agreement checks'), per frame as the slope between two
   time windows; kneeopt's whole chain (inverse dynamics, moment arms, capacity, QP, KKT
   checks) on the frames of the longer window, per-frame path (``static_optimization``,
-  proxsuite per frame) and batched (``batch_static_optimization``), the batched one also as
+  proxsuite per frame) and batched (``batch_static_optimization``, compiled inverse
+  dynamics), the batched one also as
   the slope between the same two windows (``so_whole_chain_us_per_frame``: the same
   definition as OpenSim's figure). The QP solve alone (the earlier measurement) is kept too.
 
@@ -130,15 +132,21 @@ def inverse_dynamics_rows(leg, coupling, paths, motion, loads, tmp, dyn):
     w2 = loads.wrench_at_origin(m2.time)
     body = loads.body
     path_s = timed(lambda: generalized_forces(leg, coupling, m2.q, m2.qd, m2.qdd, w2, body))
+    # The compiled backend, loaded before timing (its one-off cost per process is in
+    # bench_inverse_dynamics); the numpy backend beside it.
+    batch_generalized_forces(leg, coupling, m2.q, m2.qd, m2.qdd, w2, body, dyn,
+                             backend="compiled")
     batch_s = timed(lambda: batch_generalized_forces(leg, coupling, m2.q, m2.qd, m2.qdd, w2,
-                                                     body, dyn))
+                                                     body, dyn, backend="compiled"))
+    numpy_s = timed(lambda: batch_generalized_forces(leg, coupling, m2.q, m2.qd, m2.qdd, w2,
+                                                     body, dyn, backend="numpy"))
     t2 = m2.time
     q2 = {n: m2.q[:, i] for i, n in enumerate(m2.names)}
 
     def with_derivatives():
         m = motion_from_arrays(t2, q2)
         batch_generalized_forces(leg, coupling, m.q, m.qd, m.qdd, loads.wrench_at_origin(t2),
-                                 body, dyn)
+                                 body, dyn, backend="compiled")
 
     diff_s = timed(with_derivatives)
     res = opensim({"task": "id_tool", "model": fine[n2][1]["model"],
@@ -148,6 +156,7 @@ def inverse_dynamics_rows(leg, coupling, paths, motion, loads, tmp, dyn):
     runs = res["runs"]
     tool = slope(runs[0]["seconds"], runs[1]["seconds"], runs[0]["frames"], runs[1]["frames"])
     return {"path": per_frame(path_s, n2), "batch": per_frame(batch_s, n2),
+            "numpy": per_frame(numpy_s, n2),
             "batch_with_derivatives": per_frame(diff_s, n2), "opensim_tool": tool,
             "frames": (runs[0]["frames"], runs[1]["frames"])}
 
@@ -191,7 +200,7 @@ def static_optimization_rows(leg, coupling, paths, motion, loads, info, tmp, dyn
         path_s.append(time.perf_counter() - t0)
         qp_only.append(res.solve_time.sum())
     batch_s = timed(lambda: batch_static_optimization(leg, coupling, paths, m, loads, "full",
-                                                      dynamics=dyn))
+                                                      dynamics=dyn, backend="compiled"))
     # The batched chain as OpenSim's figure is taken: the slope between the two windows (its
     # fixed set-up, such as planning the moment arms, cancels), over more repeats since the
     # difference is a fraction of a millisecond.
@@ -199,7 +208,8 @@ def static_optimization_rows(leg, coupling, paths, motion, loads, info, tmp, dyn
     n_small = len(small.time)
     reps = 7 * REPEATS
     t_small, t_large = ([timed(lambda mm=mm: batch_static_optimization(
-        leg, coupling, paths, mm, loads, "full", dynamics=dyn), 1)[0] for _ in range(reps)]
+        leg, coupling, paths, mm, loads, "full", dynamics=dyn, backend="compiled"), 1)[0]
+        for _ in range(reps)]
         for mm in (small, m))
     rows = {"path": per_frame(path_s, n), "batch_with_setup": per_frame(batch_s, n),
             "batch": median_slope(t_small, t_large, n_small, n),
@@ -243,8 +253,9 @@ def main():
           f"{n1} -> {n2} frames of the C++ InverseDynamicsTool)")
     print(f"  OpenSim InverseDynamicsTool          {fmt(idr['opensim_tool'])}")
     for label, key in (("kneeopt per-frame (pin.rnea loop)", "path"),
-                       ("kneeopt batched", "batch"),
-                       ("kneeopt batched + differentiation", "batch_with_derivatives")):
+                       ("kneeopt batched, compiled", "batch"),
+                       ("kneeopt batched, numpy", "numpy"),
+                       ("kneeopt compiled + differentiation", "batch_with_derivatives")):
         print(f"  {label:36s} {fmt(idr[key])}   {tool / idr[key][0]:6.1f}x vs OpenSim  "
               f"(goal >= 20x: {'met' if tool / idr[key][0] >= 20 else 'NOT met'})")
     print(f"  earlier measurement, 401 frames: OpenSim InverseDynamicsSolver from Python "
@@ -269,7 +280,8 @@ def main():
               f"(goal >= 800x: {'met' if r >= 800 else 'NOT met'})")
     print(json.dumps({
         "benchmark": "opensim", "repeats": REPEATS,
-        "id_us_per_frame": idr["batch"][0], "id_per_frame_path_us_per_frame": idr["path"][0],
+        "id_us_per_frame": idr["batch"][0], "id_numpy_us_per_frame": idr["numpy"][0],
+        "id_per_frame_path_us_per_frame": idr["path"][0],
         "id_with_derivatives_us_per_frame": idr["batch_with_derivatives"][0],
         "opensim_id_tool_us_per_frame": tool, "opensim_id_tool_range": idr["opensim_tool"][1:],
         "id_frames": n2, "opensim_id_solver_python_us_per_frame": solver_osim[0],

@@ -11,9 +11,9 @@ median [min–max] of ``REPEATS`` runs (shared machines are noisy):
   loop including the KKT checks;
 * the same with the loads ×3 and 1 N·m reserves, where muscles saturate;
 * the whole chain (inverse dynamics, muscle kinematics, capacity, problem, solve with KKT
-  checks): ``static_optimization`` (per-frame path) against ``batch_static_optimization``,
-  with the batched chain's stages timed apart (the moment arms dominate); goal ≤ 10 µs per
-  frame batched;
+  checks): ``static_optimization`` (per-frame path) against ``batch_static_optimization``
+  (compiled inverse dynamics, loaded before timing), with the batched chain's stages timed
+  apart (the moment arms dominate); goal ≤ 10 µs per frame batched;
 * peak resident memory of the batched chain on ``RSS_FRAMES`` frames (ID + SO, kinematics
   not kept), in a child process; and of the whole ``kneeopt so`` command on a motion and
   loads file of ``RSS_FRAMES`` frames (reading, solving, writing its CSVs), goal <= 2 GB.
@@ -147,11 +147,15 @@ def chain_rows(leg, coupling, paths, motion, loads):
     dyn = leg_dynamics(leg)
     path = stats(timed(lambda: so.static_optimization(leg, coupling, paths, motion, loads,
                                                       "full")))
-    batch = stats(timed(lambda: batch_so.batch_static_optimization(
-        leg, coupling, paths, motion, loads, "full", dynamics=dyn)))
+    # The compiled inverse dynamics, loaded before timing (one-off cost per process:
+    # bench_inverse_dynamics).
     w = loads_wrenches(leg, loads, motion.time)
-    stage = {"inverse dynamics (batched)": lambda: batch_generalized_forces(
-        leg, coupling, motion.q, motion.qd, motion.qdd, w, "tibia", dyn),
+    batch_generalized_forces(leg, coupling, motion.q, motion.qd, motion.qdd, w, "tibia", dyn,
+                             backend="compiled")
+    batch = stats(timed(lambda: batch_so.batch_static_optimization(
+        leg, coupling, paths, motion, loads, "full", dynamics=dyn, backend="compiled")))
+    stage = {"inverse dynamics (batched, compiled)": lambda: batch_generalized_forces(
+        leg, coupling, motion.q, motion.qd, motion.qdd, w, "tibia", dyn, backend="compiled"),
         "muscle kinematics (moment_arms)": lambda: muscle_kinematics(paths, coupling, motion.q)}
     p = problem(leg, coupling, paths, motion, loads)
     stage["solve + KKT checks (solve_batch)"] = lambda: batch_so.solve_batch(p)

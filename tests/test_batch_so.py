@@ -148,7 +148,10 @@ def test_whole_chain_equals_static_optimization(leg, squat_coupling, paths, squa
     produced = got.muscle_torque()
     for j, c in enumerate(got.problem.coordinates):
         assert np.abs(produced[:, j] - got_id.column(c)).max() <= 1e-8
+    # Without the kinematics kept, and with the compiled inverse dynamics: the same numbers.
     compact = bs.batch_static_optimization(leg, squat_coupling, paths, motion, loads, "full",
-                                           physiology, reserves=1.0, keep_kinematics=False)
+                                           physiology, reserves=1.0, keep_kinematics=False,
+                                           backend="compiled")
     assert compact[2] is None
+    assert np.abs(compact[1].tau - got_id.tau).max() <= 1e-12
     assert np.abs(compact[0].activation - got.activation).max() <= 1e-12

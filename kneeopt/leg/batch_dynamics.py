@@ -25,23 +25,37 @@ nothing, a massless body has no inertial force. An unaligned axis ``u`` is handl
 
 :func:`batch_generalized_forces` is the coupled inverse dynamics of
 :func:`kneeopt.leg.inverse_dynamics.generalized_forces` on top of it (same outputs), in
-chunks of frames so that long motions keep a bounded working set.
+chunks of frames so that long motions keep a bounded working set; for long motions (or when
+asked, ``backend='compiled'``) it runs the same algorithm frame by frame in a numba kernel
+instead (:mod:`kneeopt.leg.compiled_dynamics`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from kneeopt.errors import KneeoptError, LegModelError
 
+if TYPE_CHECKING:                  # tree_plan imports this module
+    from kneeopt.leg.tree_plan import TreePlan
+
 #: Frames per chunk: large enough that numpy's per-call cost (about 0.45 ms a chunk for the
 #: leg) is small against the work, small enough that each row (4 x 8 bytes per frame) stays
 #: in the core's caches (measured best near 1,000 here; 0.7–0.8 µs per frame of work).
 DEFAULT_CHUNK = 1024
+
+#: Implementations of :func:`batch_generalized_forces`.
+BACKENDS = ("auto", "compiled", "numpy")
+#: Frames from which ``backend='auto'`` takes the compiled kernel: there the time it saves
+#: (about 1.1 µs a frame, ``benchmarks/bench_inverse_dynamics.py``) exceeds its one-off cost
+#: in a process that has not loaded it yet (about 0.4 s: importing numba, 0.2 s, and reading
+#: the cached kernel, 0.2 s).
+COMPILED_FROM_FRAMES = 400_000
 
 #: Components a rotation about axis k mixes, in cyclic order (k, a, b): _CYCLIC[k] = (a, b).
 _CYCLIC = ((1, 2), (2, 0), (0, 1))
@@ -677,21 +691,26 @@ class LegDynamics:
         The joints between the ground and the pelvis carry no mass, so the residual of
         :func:`kneeopt.leg.inverse_dynamics.pelvis_residual` is the wrench transmitted
         through the pelvis joint and is read off the recursion (else it is computed as there).
+    tree : TreePlan
+        The same model read for the compiled kernel (:func:`kneeopt.leg.tree_plan.tree_plan`).
     """
 
     plan: RneaPlan
     pelvis_joint: int
     pelvis_chain_massless: bool
+    tree: TreePlan
 
 
 def leg_dynamics(leg) -> LegDynamics:
     """Prepare ``leg`` (a :class:`~kneeopt.leg.model.Leg`) once for the batched inverse
-    dynamics; about 1 ms, so keep it with the leg when calling many times."""
+    dynamics, numpy and compiled; about 2 ms, so keep it with the leg (``leg.dynamics``)."""
+    from kneeopt.leg.tree_plan import tree_plan
+
     plan = rnea_plan(leg.model)
     pj = leg.body_joint("pelvis")
     chain = plan.ancestors[pj] - {pj}
     massless = all(jp.mass == 0.0 for jp in plan.joints if jp.id in chain)
-    return LegDynamics(plan, pj, massless)
+    return LegDynamics(plan, pj, massless, tree_plan(leg.model))
 
 
 def _loads_by_joint(leg, wrench, body, n):
@@ -733,16 +752,35 @@ def _project_T(leg, tauT, G):
     return out.T
 
 
+def use_compiled(backend: str, frames: int) -> bool:
+    """Whether ``backend`` ('auto', 'compiled' or 'numpy') runs ``frames`` frames on the
+    compiled kernel (:mod:`kneeopt.leg.compiled_dynamics`); 'auto' does from
+    :data:`COMPILED_FROM_FRAMES` frames."""
+    if backend not in BACKENDS:
+        raise DynamicsInputError(f"backend must be one of {list(BACKENDS)}, got {backend!r}. "
+                                 "Fix: 'auto' (compiled for long motions), 'compiled' or "
+                                 "'numpy'")
+    return backend == "compiled" or (backend == "auto" and frames >= COMPILED_FROM_FRAMES)
+
+
 def batch_generalized_forces(leg, coupling, q_ind, qd_ind=None, qdd_ind=None, wrench=None,
                              body: str = "tibia", dynamics: LegDynamics | None = None,
-                             chunk: int = DEFAULT_CHUNK):
+                             chunk: int = DEFAULT_CHUNK, backend: str = "auto"):
     """Coupled inverse dynamics of many frames: what
     :func:`kneeopt.leg.inverse_dynamics.generalized_forces` returns, batched.
 
-    Per chunk of frames: the coupled state (:func:`~kneeopt.leg.inverse_dynamics.
-    coupled_state`), the batched RNEA (:func:`rnea`) with the loads in world frame, the
-    projection ``τ_ind = Gᵀ τ`` (:func:`~kneeopt.leg.inverse_dynamics.project`) and the
-    pelvis residual.
+    Two implementations with the same outputs (to round-off, about 1e-15 relative; tests):
+
+    * ``'numpy'``: per chunk of frames, the coupled state
+      (:func:`~kneeopt.leg.inverse_dynamics.coupled_state`), the batched RNEA (:func:`rnea`)
+      with the loads in world frame, the projection ``τ_ind = Gᵀ τ``
+      (:func:`~kneeopt.leg.inverse_dynamics.project`) and the pelvis residual;
+    * ``'compiled'``: the same, frame by frame in one numba kernel
+      (:func:`kneeopt.leg.compiled_dynamics.compiled_generalized_forces`), about 2x
+      faster per frame, at a one-off cost per process of about 0.4 s (importing numba,
+      loading the cached kernel; about 9 s the first time after an install, to compile);
+    * ``'auto'`` (default): compiled from :data:`COMPILED_FROM_FRAMES` frames, where the
+      one-off cost is repaid; numpy below.
 
     Parameters
     ----------
@@ -760,7 +798,9 @@ def batch_generalized_forces(leg, coupling, q_ind, qd_ind=None, qdd_ind=None, wr
     dynamics : LegDynamics, optional
         From :func:`leg_dynamics` (built here when not given, about 1 ms).
     chunk : int
-        Frames per pass: the working memory is about 2 kB per frame of the chunk, whatever N.
+        Frames per pass of the numpy path: its working memory is about 2 kB per frame of the
+        chunk, whatever N (the compiled path works frame by frame).
+    backend : {'auto', 'compiled', 'numpy'}
 
     Returns
     -------
@@ -776,6 +816,11 @@ def batch_generalized_forces(leg, coupling, q_ind, qd_ind=None, qdd_ind=None, wr
 
     dyn = leg_dynamics(leg) if dynamics is None else dynamics
     q_ind = np.atleast_2d(np.asarray(q_ind, float))
+    if use_compiled(backend, q_ind.shape[0]):
+        from kneeopt.leg.compiled_dynamics import compiled_generalized_forces, coupled_plan
+
+        return compiled_generalized_forces(leg, coupling, q_ind, qd_ind, qdd_ind, wrench, body,
+                                           coupled_plan(leg, coupling, dyn.tree))
     n, nind = q_ind.shape
     qd_ind = np.zeros_like(q_ind) if qd_ind is None else np.atleast_2d(qd_ind)
     qdd_ind = np.zeros_like(q_ind) if qdd_ind is None else np.atleast_2d(qdd_ind)

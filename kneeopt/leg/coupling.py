@@ -69,6 +69,13 @@ class Coupling:
         object.__setattr__(self, "_spline", cubic_spline(x, y, self.spline))
 
     @property
+    def pieces(self):
+        """The piecewise cubic this coupling evaluates (built once, at construction; do not
+        modify): ``x`` the knots (K,), rad, and ``c`` (4, K − 1, 11) the coefficients of
+        ``c[0] h³ + c[1] h² + c[2] h + c[3]``, ``h = θ − x[i]``, SI."""
+        return self._spline
+
+    @property
     def range(self):
         """(lowest, highest) knot flexion, rad."""
         return float(self.flexion[0]), float(self.flexion[-1])

@@ -449,7 +449,8 @@ def batch_static_optimization(leg, coupling, paths, motion, loads=None, model="f
                               physiology="linear", reserves=None, muscles=None,
                               coordinates=None, min_activation=0.0,
                               chunk: int = DEFAULT_CHUNK, dynamics=None,
-                              keep_kinematics: bool = True, progress=None):
+                              keep_kinematics: bool = True, progress=None,
+                              backend: str = "auto"):
     """The whole chain of :func:`~kneeopt.muscles.static_optimization.static_optimization`,
     batched: inverse dynamics (:func:`kneeopt.leg.batch_dynamics.batch_generalized_forces`),
     muscle kinematics, capacity and problem per chunk of frames, then :func:`solve_batch`.
@@ -472,6 +473,9 @@ def batch_static_optimization(leg, coupling, paths, motion, loads=None, model="f
     progress : callable(done, total), optional
         Called with ``total`` = 2N: the first N steps build the frames' problems, the next
         N solve them.
+    backend : {'auto', 'compiled', 'numpy'}
+        The inverse dynamics' implementation
+        (:func:`~kneeopt.leg.batch_dynamics.batch_generalized_forces`; same numbers).
 
     Returns
     -------
@@ -501,7 +505,8 @@ def batch_static_optimization(leg, coupling, paths, motion, loads=None, model="f
     step(0, 2 * N)
     wrench = None if loads is None else loads_wrenches(leg, loads, motion.time)
     tau, tau_full, residual = batch_generalized_forces(leg, coupling, motion.q, motion.qd,
-                                                       motion.qdd, wrench, "tibia", dyn, chunk)
+                                                       motion.qdd, wrench, "tibia", dyn, chunk,
+                                                       backend)
     idr = InverseDynamicsResult(time=motion.time, names=tuple(leg.independent), tau=tau,
                                 tau_full=tau_full, pelvis_wrench=residual,
                                 cutoff_hz=motion.cutoff_hz)
