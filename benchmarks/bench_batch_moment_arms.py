@@ -10,7 +10,8 @@ number of repeats, interleaved so that a busy machine slows both alike:
   (checked here: max differences printed), about all ten coordinates and about the two the
   ``full`` static optimisation drives (knee and hip flexion);
 * the batched static-optimisation chain as it is
-  (:func:`kneeopt.muscles.batch_so.batch_static_optimization`), and the chain projected with
+  (:func:`kneeopt.muscles.batch_so.batch_static_optimization`, compiled inverse dynamics
+  loaded before timing), and the chain projected with
   the reference's muscle kinematics replaced by the new one (chain − reference + new, from
   the medians).
 
@@ -105,7 +106,7 @@ def main():
         f"batch_muscle_kinematics, {len(driven)} driven": lambda: batch_muscle_kinematics(
             plan, coupling, q, driven),
         "SO chain (batch_static_optimization)": lambda: batch_so.batch_static_optimization(
-            leg, coupling, paths, motion, loads, "full", dynamics=dyn)}
+            leg, coupling, paths, motion, loads, "full", dynamics=dyn, backend="compiled")}
     for f in fns.values():
         f()
     sec = interleaved(fns)

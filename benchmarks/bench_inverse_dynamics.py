@@ -227,7 +227,8 @@ def main():
                       "compiled_first_call_warm_s": warm["first_call_s"],
                       "compiled_first_call_cold_s": cold["first_call_s"],
                       "rss_frames": rss["frames"], "rss_backend": rss["backend"],
-                      "rss_peak_mb": rss["peak_mb"], "rss_before_mb": rss["before_mb"]}))
+                      "rss_peak_mb": rss["peak_mb"], "rss_before_mb": rss["before_mb"],
+                      "goal_id_us_per_frame": 1.5}))
 
 
 if __name__ == "__main__":
