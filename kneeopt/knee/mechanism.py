@@ -534,6 +534,35 @@ class PFMechanism:
 #: Patellar coordinates the PF closure solves for, in order.
 PF_COORDINATES = ("patella_flexion", "patella_adduction", "patella_rotation", "patella_ap",
                   "patella_si", "patella_ml")
+#: The PF mechanism as one parameter vector (the closure functions' ``P``, and the first part
+#: of :func:`fit_pf`'s decision vector): :class:`PFMechanism` field -> slice.
+_PF_BLOCKS = _blocks(n1=3, q1=3, n2=3, q2=3, c1=3, d1=3, length=1, lam=1)
+#: The fields that are lengths (scaled to mm in :func:`fit_pf`); ``n1``, ``n2`` are unit axes.
+_PF_LENGTHS = ("q1", "q2", "c1", "d1", "length", "lam")
+
+
+def _pf_scales(length_scale: float) -> np.ndarray:
+    """(20,): ``length_scale`` on each length entry of a :data:`_PF_BLOCKS` vector, 1 on the
+    axes."""
+    out = np.ones(_PF_BLOCKS["lam"].stop)
+    for name in _PF_LENGTHS:
+        out[_PF_BLOCKS[name]] = length_scale
+    return out
+
+
+def _pf_vector(pf: PFMechanism, length_scale: float = 1.0) -> np.ndarray:
+    """``pf`` as a :data:`_PF_BLOCKS` vector (20,), lengths multiplied by ``length_scale``."""
+    v = np.concatenate([np.atleast_1d(np.asarray(getattr(pf, n), float)) for n in _PF_BLOCKS])
+    return v * _pf_scales(length_scale)
+
+
+def _pf_from_vector(v, side: str, length_scale: float = 1.0) -> PFMechanism:
+    """The :class:`PFMechanism` of a :data:`_PF_BLOCKS` vector whose lengths are in units of
+    ``1 / length_scale`` m (SI for 1)."""
+    w = np.asarray(v, float)[:_PF_BLOCKS["lam"].stop] / _pf_scales(length_scale)
+    fields = {n: (float(w[sl][0]) if sl.stop - sl.start == 1 else w[sl])
+              for n, sl in _PF_BLOCKS.items()}
+    return PFMechanism(**fields, side=side)
 
 
 def _pf_functions(side):
@@ -542,9 +571,8 @@ def _pf_functions(side):
     y = ca.SX.sym("y", 6)
     th = ca.SX.sym("theta")
     xt = ca.SX.sym("xt", 5)
-    P = ca.SX.sym("P", 3 * 6 + 2)          # n1 q1 n2 q2 c1 d1, length, lam
-    n1, q1, n2, q2, c1, d1 = (P[3 * k:3 * k + 3] for k in range(6))
-    length, lam = P[18], P[19]
+    P = ca.SX.sym("P", _PF_BLOCKS["lam"].stop)                 # the mechanism, _PF_BLOCKS
+    n1, q1, n2, q2, c1, d1, length, lam = (P[sl] for sl in _PF_BLOCKS.values())
     Rt, pt = joint_transform_symbolic(th, xt[0], xt[1], xt[2], xt[3], xt[4], side)
     Rp, pp = joint_transform_symbolic(y[0], y[1], y[2], y[3], y[4], y[5], side)
     lig = ca.mtimes(Rp, d1) + pp - (ca.mtimes(Rt, c1) + pt)
@@ -567,7 +595,7 @@ def solve_pf(pf: PFMechanism, tf_motion: TFMotion, y0=None, tol=1e-12):
     import casadi as ca
 
     res, jac, lig = _pf_functions(pf.side)
-    P = ca.DM(np.r_[pf.n1, pf.q1, pf.n2, pf.q2, pf.c1, pf.d1, pf.length, pf.lam])
+    P = ca.DM(_pf_vector(pf))
     ys, th, xt = ca.SX.sym("y", 6), ca.SX.sym("theta"), ca.SX.sym("xt", 5)
     rf = ca.rootfinder("pf_closure", "newton", ca.Function("g", [ys, ca.vertcat(th, xt)],
                                                            [res(ys, th, xt, P)]),
@@ -615,56 +643,72 @@ def fit_pf(start: PFMechanism, tf_motion: TFMotion, target, y0=None, r_axis=5e-3
     -------
     (PFMechanism, Y (K, 6), rms dict, ipopt status)
     """
-    import casadi as ca
-
     target = np.asarray(target, float)
-    K = tf_motion.flexion.size
-    res, _, _ = _pf_functions(start.side)
-    # Positions, lengths and translations in millimetres for Ipopt (as in fit_tf).
-    mm = 1e3
-    sy = np.array([1.0, 1.0, 1.0, mm, mm, mm])
-    n1, n2 = ca.SX.sym("n1", 3), ca.SX.sym("n2", 3)
-    q1_s, q2_s, c1_s, d1_s = (ca.SX.sym(n, 3) for n in ("q1", "q2", "c1", "d1"))
-    l_s, lam_s = ca.SX.sym("l"), ca.SX.sym("lam")
-    Y_s = ca.SX.sym("Y", 6, K)
-    q1, q2, c1, d1, ln, lam = q1_s / mm, q2_s / mm, c1_s / mm, d1_s / mm, l_s / mm, lam_s / mm
-    Y = Y_s / ca.repmat(ca.DM(sy), 1, K)
-    P = ca.vertcat(n1, q1, n2, q2, c1, d1, ln, lam)
-    Ps = ca.vertcat(n1, q1_s, n2, q2_s, c1_s, d1_s, l_s, lam_s)
-    scale_g = ca.DM([mm**2, 1, 1, mm, mm, mm])
-    g = [res(Y[:, k], tf_motion.flexion[k], tf_motion.x[k], P) * scale_g for k in range(K)]
-    rng = _error_scales(target, PF_COORDINATES)
-    f = ca.sumsqr((Y - ca.DM(target.T)) / ca.DM(rng))
-    cons = [ca.sumsqr(n1) - 1, ca.sumsqr(n2) - 1, q1_s[2], q2_s[2]]            # equalities
-    ra, rl = (r_axis * mm) ** 2, (r_lig * mm) ** 2
-    ineq = [ca.dot(n1, ca.DM(start.n1)) - math.cos(max_tilt),
-            ca.dot(n2, ca.DM(start.n2)) - math.cos(max_tilt),
-            ra - ca.sumsqr(q1_s - ca.DM(start.q1 * mm)), ra - ca.sumsqr(q2_s - ca.DM(start.q2 * mm)),
-            rl - ca.sumsqr(c1_s - ca.DM(start.c1 * mm)), rl - ca.sumsqr(d1_s - ca.DM(start.d1 * mm)),
-            l_s]    # the closure holds the squared length: keep the length itself positive
-    w = ca.vertcat(Ps, ca.vec(Y_s))
+    solver, lbg, ubg, sy = _pf_fit_nlp(start, tf_motion, target, r_axis, max_tilt, r_lig)
     try:
         Y0 = solve_pf(start, tf_motion, target[0] if y0 is None else y0)[0]
     except MechanismError:
         Y0 = target
-    x0 = np.r_[start.n1, start.q1 * mm, start.n2, start.q2 * mm, start.c1 * mm, start.d1 * mm,
-               start.length * mm, start.lam * mm, (Y0 * sy).ravel()]
-    solver = ca.nlpsol("pf_fit", "ipopt", {"x": w, "f": f, "g": ca.vertcat(*g, *cons, *ineq)},
-                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                        "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-9})
-    n_eq = 6 * K + len(cons)
-    sol = solver(x0=x0, lbg=np.r_[np.zeros(n_eq), np.zeros(len(ineq))],
-                 ubg=np.r_[np.zeros(n_eq), np.full(len(ineq), np.inf)])
+    sol = solver(x0=np.r_[_pf_vector(start, _MM), (Y0 * sy).ravel()], lbg=lbg, ubg=ubg)
     st = solver.stats()
     if not st["success"]:
         raise MechanismError(f"the patellofemoral fit did not converge ({st['return_status']})")
     v = np.array(sol["x"]).ravel()
-    pf = PFMechanism(v[0:3], v[3:6] / mm, v[6:9], v[9:12] / mm, v[12:15] / mm, v[15:18] / mm,
-                     float(v[18]) / mm, float(v[19]) / mm, start.side)
-    Yf = solve_pf(pf, tf_motion, v[20:26] / sy)[0]
+    pf = _pf_from_vector(v, start.side, _MM)
+    n = _PF_BLOCKS["lam"].stop
+    Yf = solve_pf(pf, tf_motion, v[n:n + len(PF_COORDINATES)] / sy)[0]
     err = Yf - target
     rms = {c: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, c in enumerate(PF_COORDINATES)}
     return pf, Yf, rms, st["return_status"]
+
+
+def _pf_fit_nlp(start: PFMechanism, tf_motion: TFMotion, target, r_axis, max_tilt, r_lig):
+    """:func:`fit_pf`'s NLP: (Ipopt solver, lbg, ubg, pose scale (6,)).
+
+    Decision vector: the mechanism as a :data:`_PF_BLOCKS` vector with its lengths in mm,
+    then the K patellar poses (6, K) column by column (rad, mm). Constraints: the closure at
+    every sample (scaled to mm² and mm), unit axes, the axes' points in their z = 0 planes
+    (equalities); then the axis tilts, the points' and attachments' radii and a positive
+    ligament length (≥ 0).
+    """
+    import casadi as ca
+
+    K, mm = tf_motion.flexion.size, _MM
+    res, _, _ = _pf_functions(start.side)
+    sy = np.array([1.0, 1.0, 1.0, mm, mm, mm])
+    W = ca.SX.sym("w", _PF_BLOCKS["lam"].stop)                 # the mechanism, lengths in mm
+    Y_s = ca.SX.sym("Y", len(PF_COORDINATES), K)
+    P = W / ca.DM(_pf_scales(mm))
+    Y = Y_s / ca.repmat(ca.DM(sy), 1, K)
+    scale_g = ca.DM([mm**2, 1, 1, mm, mm, mm])
+    g = [res(Y[:, k], tf_motion.flexion[k], tf_motion.x[k], P) * scale_g for k in range(K)]
+    f = ca.sumsqr((Y - ca.DM(target.T)) / ca.DM(_error_scales(target, PF_COORDINATES)))
+    w = {n: W[sl] for n, sl in _PF_BLOCKS.items()}
+    cons = [ca.sumsqr(w["n1"]) - 1, ca.sumsqr(w["n2"]) - 1, w["q1"][2], w["q2"][2]]
+    ineq = _pf_fit_bounds(start, w, r_axis, max_tilt, r_lig)
+    solver = ca.nlpsol("pf_fit", "ipopt", {"x": ca.vertcat(W, ca.vec(Y_s)), "f": f,
+                                           "g": ca.vertcat(*g, *cons, *ineq)},
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                        "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-9})
+    n_eq = 6 * K + len(cons)
+    lbg = np.r_[np.zeros(n_eq), np.zeros(len(ineq))]
+    ubg = np.r_[np.zeros(n_eq), np.full(len(ineq), np.inf)]
+    return solver, lbg, ubg, sy
+
+
+def _pf_fit_bounds(start: PFMechanism, w: dict, r_axis, max_tilt, r_lig) -> list:
+    """The dissertation's bounds as expressions ≥ 0, on the blocks ``w`` (mm) of
+    :func:`_pf_fit_nlp`: each axis within ``max_tilt`` of its starting direction, its point
+    within ``r_axis`` and the ligament attachments within ``r_lig`` of theirs (m), and the
+    ligament length positive (the closure holds only its square)."""
+    import casadi as ca
+
+    mm = _MM
+    ra, rl = (r_axis * mm) ** 2, (r_lig * mm) ** 2
+    near = [ra - ca.sumsqr(w[n] - ca.DM(getattr(start, n) * mm)) for n in ("q1", "q2")]
+    near += [rl - ca.sumsqr(w[n] - ca.DM(getattr(start, n) * mm)) for n in ("c1", "d1")]
+    tilt = [ca.dot(w[n], ca.DM(getattr(start, n))) - math.cos(max_tilt) for n in ("n1", "n2")]
+    return tilt + near + [w["length"]]
 
 
 def read_pf(path):
