@@ -141,28 +141,49 @@ def solve_tf(mech: TFMechanism, flexion, x0=None, tol=1e-12, max_step=(0.1, 0.1,
         xk = np.array(rf(ca.DM(guess), t)).ravel()
         d = np.array(dst(xk, t, A, B)).ravel()
         err = d - mech.length
-        if not rf.stats()["success"] or np.abs(err).max() > tol:
-            i = int(np.argmax(np.abs(err)))
-            raise MechanismError(
-                f"the mechanism does not assemble at knee flexion {math.degrees(t):.2f} deg: link "
-                f"'{mech.names[i]}' of length {mech.length[i] * 1e3:.3f} mm cannot be met (closest "
-                f"{d[i] * 1e3:.3f} mm). Fix: check the link's attachments and length, or stop the "
-                "flexion range before this angle")
+        _check_assembly(mech, t, d, rf.stats()["success"] and np.abs(err).max() <= tol)
         Jx, Jt = (np.array(m) for m in jac(xk, t, A, B, L))
-        cond = np.linalg.cond(Jx)
-        if not np.isfinite(cond) or cond > 1e12:
-            raise MechanismError(f"the closure Jacobian is singular at knee flexion "
-                                 f"{math.degrees(t):.2f} deg (condition number {cond:.2e}): the "
-                                 "mechanism is at a singular pose. Fix: move the links apart")
-        if k > 0 and np.any(np.abs(xk - X[k - 1]) > np.asarray(max_step)):
-            j = int(np.argmax(np.abs(xk - X[k - 1]) / np.asarray(max_step)))
-            raise MechanismError(
-                f"branch jump between knee flexion {math.degrees(flexion[k - 1]):.2f} and "
-                f"{math.degrees(t):.2f} deg: {COORDINATES[j]} changes by {xk[j] - X[k - 1][j]:.4g}. "
-                "Fix: use smaller flexion steps or check the mechanism")
+        _check_regular(Jx, t)
+        if k > 0:
+            _check_branch(X[k - 1], xk, flexion[k - 1], t, np.asarray(max_step))
         X[k], S[k], E[k] = xk, -np.linalg.solve(Jx, Jt).ravel(), err
         x = xk
     return TFMotion(flexion, X, S, E)
+
+
+def _check_assembly(mech: TFMechanism, t, d, assembled: bool):
+    """MechanismError unless the mechanism ``assembled`` at flexion ``t`` (rad), naming the
+    link whose length (m) the closest pose's distances ``d`` (m) miss most."""
+    if assembled:
+        return
+    err = d - mech.length
+    i = int(np.argmax(np.abs(err)))
+    raise MechanismError(
+        f"the mechanism does not assemble at knee flexion {math.degrees(t):.2f} deg: link "
+        f"'{mech.names[i]}' of length {mech.length[i] * 1e3:.3f} mm cannot be met (closest "
+        f"{d[i] * 1e3:.3f} mm). Fix: check the link's attachments and length, or stop the "
+        "flexion range before this angle")
+
+
+def _check_regular(Jx, t):
+    """MechanismError if the closure Jacobian ``Jx`` (5, 5) is singular at flexion ``t``."""
+    cond = np.linalg.cond(Jx)
+    if not np.isfinite(cond) or cond > 1e12:
+        raise MechanismError(f"the closure Jacobian is singular at knee flexion "
+                             f"{math.degrees(t):.2f} deg (condition number {cond:.2e}): the "
+                             "mechanism is at a singular pose. Fix: move the links apart")
+
+
+def _check_branch(x_prev, x, t_prev, t, max_step):
+    """MechanismError if a coordinate changed by more than ``max_step`` (5,) (rad, m)
+    between consecutive poses ``x_prev`` and ``x`` (flexion ``t_prev``, ``t``, rad)."""
+    if not np.any(np.abs(x - x_prev) > max_step):
+        return
+    j = int(np.argmax(np.abs(x - x_prev) / max_step))
+    raise MechanismError(
+        f"branch jump between knee flexion {math.degrees(t_prev):.2f} and "
+        f"{math.degrees(t):.2f} deg: {COORDINATES[j]} changes by {x[j] - x_prev[j]:.4g}. "
+        "Fix: use smaller flexion steps or check the mechanism")
 
 
 def mechanism_from_dict(d: dict, side=None) -> TFMechanism:
