@@ -116,57 +116,110 @@ def muscle_paths(leg: Leg, muscles: MuscleSet) -> MusclePaths:
     if not leg.has_foot:
         muscles = foot_fixed_at_neutral(muscles)
     check_on_leg(muscles, leg)
-    model = leg.model
-    slots: dict[int, int] = {}
+    slots: dict[int, int] = {}         # Pinocchio joint id -> slot, in order of first use
+    cyl = [_place(leg, slots, c.body, c.centre) for c in muscles.cylinders.values()]
+    seg = _segments(leg, slots, muscles, cyl)
+    joints = tuple(sorted(slots, key=slots.get))
+    masks = _support_masks(leg.model, joints)
+    point_slot = np.array(seg.point_slot, int)
+    st = np.array(seg.straight, int).reshape(-1, 3).T
+    wr = np.array(seg.wrap, int).reshape(-1, 4).T
+    cyl_slot = np.array([c[0] for c in cyl], int)
+    groups = _tension_groups(leg, masks, point_slot, cyl_slot, st, wr)
+    live = np.zeros(len(point_slot), bool)
+    live[np.concatenate([st[0], st[1], wr[0], wr[1]])] = True
+    cw = list(muscles.cylinders.values())
+    return MusclePaths(
+        leg, muscles, joint_tree(leg.model), joints, masks, point_slot,
+        np.array(seg.point_loc), live, seg.fixed,
+        tuple(st), tuple(wr), cyl_slot, np.array([c[1] for c in cyl]).reshape(-1, 3),
+        np.array([c[2] @ w.rotation() for c, w in zip(cyl, cw)]).reshape(-1, 3, 3),
+        np.array([w.radius for w in cw]), np.array([w.direction for w in cw], float),
+        groups, (_incidence(st[2], len(muscles.muscles)),
+                 _incidence(wr[2], len(muscles.muscles))),
+        np.flatnonzero(masks.all(axis=0)),
+        tuple(seg.muscle_points), tuple(seg.muscle_wraps))
 
-    def place(frame_name, location):
-        f = model.frames[leg.frame_id(frame_name)]
-        slot = slots.setdefault(f.parentJoint, len(slots))
-        return slot, f.placement.rotation @ location + f.placement.translation, f.placement.rotation
 
-    cyl_names = list(muscles.cylinders)
-    cyl = [place(c.body, c.centre) for c in muscles.cylinders.values()]
-    point_slot, point_loc, muscle_points, muscle_wraps = [], [], [], []
-    straight, wrap = [], []
-    fixed = np.zeros(len(muscles.muscles))
+def _place(leg: Leg, slots: dict, frame_name: str, location):
+    """(slot, location in the frame's parent joint frame (m), the frame's rotation in it)
+    of a point given in frame ``frame_name``; a joint seen for the first time gets the next
+    slot in ``slots`` (joint id -> slot, updated here)."""
+    f = leg.model.frames[leg.frame_id(frame_name)]
+    slot = slots.setdefault(f.parentJoint, len(slots))
+    return slot, f.placement.rotation @ location + f.placement.translation, f.placement.rotation
+
+
+@dataclass
+class _Segments:
+    """What :func:`_segments` finds in a muscle set: every via point's slot and location (in
+    its joint frame, m); the straight segments (point a, point b, muscle) and wrapped ones
+    (point a, point b, muscle, cylinder) that change length; each muscle's constant length
+    from segments on one body (m, (M,)); per muscle its point indices and segment -> wrap
+    row."""
+
+    point_slot: list
+    point_loc: list
+    straight: list
+    wrap: list
+    fixed: np.ndarray
+    muscle_points: list
+    muscle_wraps: list
+
+
+def _segments(leg: Leg, slots: dict, muscles: MuscleSet, cyl) -> _Segments:
+    """Sort every muscle's segments into straight, wrapped and constant-length ones
+    (:class:`_Segments`); ``cyl`` the cylinders' :func:`_place`. MuscleModelError for a wrap
+    that can never change (both points and the cylinder on one body)."""
+    names = list(muscles.cylinders)
+    out = _Segments([], [], [], [], np.zeros(len(muscles.muscles)), [], [])
     for m_i, m in enumerate(muscles.muscles):
         idx = []
         for pt in m.points:
-            slot, loc, _ = place(pt.body, pt.location)
-            idx.append(len(point_slot))
-            point_slot.append(slot)
-            point_loc.append(loc)
+            slot, loc, _ = _place(leg, slots, pt.body, pt.location)
+            idx.append(len(out.point_slot))
+            out.point_slot.append(slot)
+            out.point_loc.append(loc)
         rows = {}
         for seg in range(len(idx) - 1):
             a, b = idx[seg], idx[seg + 1]
             if seg in m.wraps:
-                c_slot = cyl[cyl_names.index(m.wraps[seg])][0]
-                if point_slot[a] == point_slot[b] == c_slot:
+                c = names.index(m.wraps[seg])
+                if out.point_slot[a] == out.point_slot[b] == cyl[c][0]:
                     raise MuscleModelError(
                         f"{muscles.source}: muscle '{m.name}', segment {seg}: both points and "
                         f"cylinder '{m.wraps[seg]}' move with one body, so the wrap never "
                         "changes. Fix: drop the wrap or attach the points to different bodies")
-                rows[seg] = len(wrap)
-                wrap.append((a, b, m_i, cyl_names.index(m.wraps[seg])))
-            elif point_slot[a] == point_slot[b]:
+                rows[seg] = len(out.wrap)
+                out.wrap.append((a, b, m_i, c))
+            elif out.point_slot[a] == out.point_slot[b]:
                 # Both ends on one body: constant length, no work.
-                fixed[m_i] += np.linalg.norm(point_loc[b] - point_loc[a])
+                out.fixed[m_i] += np.linalg.norm(out.point_loc[b] - out.point_loc[a])
             else:
-                straight.append((a, b, m_i))
-        muscle_points.append(tuple(idx))
-        muscle_wraps.append(rows)
-    joints = tuple(sorted(slots, key=slots.get))
+                out.straight.append((a, b, m_i))
+        out.muscle_points.append(tuple(idx))
+        out.muscle_wraps.append(rows)
+    return out
+
+
+def _support_masks(model, joints) -> np.ndarray:
+    """(len(joints), nv): 1 where velocity column v moves the body of each joint (its
+    supporting joints, the universe excluded)."""
     masks = np.zeros((len(joints), model.nv))
     for k, jid in enumerate(joints):
         for j in model.supports[jid]:
             if j > 0:
                 masks[k, model.idx_vs[j]] = 1.0
-    point_slot = np.array(point_slot, int)
-    st = np.array(straight, int).reshape(-1, 3).T
-    wr = np.array(wrap, int).reshape(-1, 4).T
-    cyl_slot = np.array([c[0] for c in cyl], int)
-    # Tension rows in evaluation order: straight segments, then the lines into and out of each
-    # wrap. Row r pulls slot plus[r] and pushes slot minus[r] (the two ends of one line).
+    return masks
+
+
+def _tension_groups(leg: Leg, masks, point_slot, cyl_slot, st, wr) -> tuple:
+    """The tension rows grouped by the pair of slots they join, for the moment arms.
+
+    Tension rows in evaluation order: straight segments, then the lines into and out of each
+    wrap. Row r pulls slot plus[r] and pushes slot minus[r] (the two ends of one line). Per
+    pair (plus, minus): (plus, minus, rows, their muscles, whether each row has its own
+    muscle, the independent columns that can do work)."""
     plus = np.concatenate([point_slot[st[1]], cyl_slot[wr[3]], point_slot[wr[1]]])
     minus = np.concatenate([point_slot[st[0]], point_slot[wr[0]], cyl_slot[wr[3]]])
     owner = np.concatenate([st[2], wr[2], wr[2]])
@@ -182,19 +235,7 @@ def muscle_paths(leg: Leg, muscles: MuscleSet) -> MusclePaths:
             cols.add(k_flex)
         groups.append((a_, b_, rows, owner[rows], len(set(owner[rows])) == len(rows),
                        np.array(sorted(cols), int)))
-    live = np.zeros(len(point_slot), bool)
-    live[np.concatenate([st[0], st[1], wr[0], wr[1]])] = True
-    cw = list(muscles.cylinders.values())
-    return MusclePaths(
-        leg, muscles, joint_tree(model), joints, masks, point_slot, np.array(point_loc), live,
-        fixed,
-        tuple(st), tuple(wr), cyl_slot, np.array([c[1] for c in cyl]).reshape(-1, 3),
-        np.array([c[2] @ w.rotation() for c, w in zip(cyl, cw)]).reshape(-1, 3, 3),
-        np.array([w.radius for w in cw]), np.array([w.direction for w in cw], float),
-        tuple(groups), (_incidence(st[2], len(muscles.muscles)),
-                        _incidence(wr[2], len(muscles.muscles))),
-        np.flatnonzero(masks.all(axis=0)),
-        tuple(muscle_points), tuple(muscle_wraps))
+    return tuple(groups)
 
 
 def _incidence(rows_owner, n_muscles):
