@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
@@ -557,7 +557,8 @@ PF_COORDINATES = ("patella_flexion", "patella_adduction", "patella_rotation", "p
                   "patella_si", "patella_ml")
 #: The PF mechanism as one parameter vector (the closure functions' ``P``, and the first part
 #: of :func:`fit_pf`'s decision vector): :class:`PFMechanism` field -> slice.
-_PF_BLOCKS = _blocks(n1=3, q1=3, n2=3, q2=3, c1=3, d1=3, length=1, lam=1)
+_PF_BLOCKS = MappingProxyType(_blocks(n1=3, q1=3, n2=3, q2=3, c1=3, d1=3, length=1,
+                                        lam=1))
 #: The fields that are lengths (scaled to mm in :func:`fit_pf`); ``n1``, ``n2`` are unit axes.
 _PF_LENGTHS = ("q1", "q2", "c1", "d1", "length", "lam")
 
