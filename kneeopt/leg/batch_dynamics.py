@@ -796,7 +796,7 @@ def batch_generalized_forces(leg, coupling, q_ind, qd_ind=None, qdd_ind=None, wr
     body : str
         Link the wrench acts on when ``wrench`` is an array.
     dynamics : LegDynamics, optional
-        From :func:`leg_dynamics` (built here when not given, about 1 ms).
+        From :func:`leg_dynamics` (built here when not given, about 2 ms).
     chunk : int
         Frames per pass of the numpy path: its working memory is about 2 kB per frame of the
         chunk, whatever N (the compiled path works frame by frame).
