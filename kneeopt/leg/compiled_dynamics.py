@@ -656,8 +656,8 @@ def compiled_generalized_forces(leg, coupling, q_ind, qd_ind=None, qdd_ind=None,
     CouplingRangeError
         Knee flexion outside the coupling's knots with ``extrapolate='error'``.
     DynamicsInputError
-        Arrays whose shapes do not fit the leg.
-        Also: ``plan`` was built for another coupling or another leg's structure.
+        Arrays whose shapes do not fit the leg, or a ``plan`` built for another coupling or
+        for a leg of another structure.
     """
     plan = coupled_plan(leg, coupling) if plan is None else plan
     _check_plan(plan, leg, coupling)
