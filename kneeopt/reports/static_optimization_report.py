@@ -82,15 +82,17 @@ def write_static_optimization(out, res: SOResult, inputs: dict, overwrite=False,
         write_csv_atomic(tmp / "forces.csv", *force_table(res))
         (tmp / "solver.csv").write_text(text)
         if sto:
-            _write_sto(tmp, res)
+            write_so_sto(tmp, res)
         (tmp / "run.json").write_text(run)
 
     replace_directory_atomic(out, write, overwrite, "kneeopt so")
     return info
 
 
-def _write_sto(tmp, res: SOResult):
-    """activations.sto and forces.sto in ``tmp``."""
+def write_so_sto(tmp, res: SOResult, suffix: str = ""):
+    """``activations{suffix}.sto`` and ``forces{suffix}.sto`` in directory ``tmp``, as
+    OpenSim's StaticOptimization writes them (reserves as ``reserve_<coordinate>`` columns:
+    their controls, and their torques in N·m or N)."""
     p = res.problem
     act = {m: res.activation[:, i] for i, m in enumerate(p.muscles)}
     frc = {m: res.force[:, i] for i, m in enumerate(p.muscles)}
@@ -98,9 +100,10 @@ def _write_sto(tmp, res: SOResult):
         for j, c in enumerate(p.coordinates):
             act[f"reserve_{c}"] = res.reserve_control[:, j]
             frc[f"reserve_{c}"] = res.reserve_torque[:, j]
-    write_opensim_table(tmp / "activations.sto", p.time, act, False,
+    write_opensim_table(tmp / f"activations{suffix}.sto", p.time, act, False,
                         "Static Optimization activations")
-    write_opensim_table(tmp / "forces.sto", p.time, frc, False, "Static Optimization forces")
+    write_opensim_table(tmp / f"forces{suffix}.sto", p.time, frc, False,
+                        "Static Optimization forces")
 
 
 #: The progress display lives in kneeopt.progress; kept here for earlier imports.

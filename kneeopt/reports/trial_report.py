@@ -31,14 +31,14 @@ from kneeopt.io.tables import (check_output_directory, replace_directory_atomic,
 from kneeopt.leg.inverse_dynamics import InverseDynamicsResult, inverse_dynamics
 from kneeopt.leg.model import GRAVITY
 from kneeopt.muscles.moment_arms import MuscleKinematics, muscle_kinematics
-from kneeopt.muscles.static_optimization import QUADRICEPS, SOResult, static_optimization
+from kneeopt.muscles.static_optimization import QUADRICEPS, static_optimization
 from kneeopt.reports import style
 from kneeopt.reports.html import write_index_html
 from kneeopt.reports.inverse_dynamics_report import (residual_table, torque_sto_columns,
                                                      torque_table)
 from kneeopt.progress import Progress
 from kneeopt.reports.static_optimization_report import (activation_table, force_table,
-                                                        solver_text, summary)
+                                                        solver_text, summary, write_so_sto)
 
 MODELS = ("quad", "full")
 
@@ -244,17 +244,7 @@ def _sto_files(tmp: Path, result: TrialResult):
     write_opensim_table(tmp / "torques.sto", idr.time, torque_sto_columns(idr), False,
                         "Inverse Dynamics Generalized Forces")
     for m, res in result.so.items():
-        p = res.problem
-        act = {n: res.activation[:, i] for i, n in enumerate(p.muscles)}
-        frc = {n: res.force[:, i] for i, n in enumerate(p.muscles)}
-        if p.reserve_optimal is not None:
-            for j, c in enumerate(p.coordinates):
-                act[f"reserve_{c}"] = res.reserve_control[:, j]
-                frc[f"reserve_{c}"] = res.reserve_torque[:, j]
-        write_opensim_table(tmp / f"activations_{m}.sto", p.time, act, False,
-                            "Static Optimization activations")
-        write_opensim_table(tmp / f"forces_{m}.sto", p.time, frc, False,
-                            "Static Optimization forces")
+        write_so_sto(tmp, res, f"_{m}")
 
 
 def report_trial(out, motion_path, loads_path, *, side="right", subject=None, mass_kg=None,
