@@ -27,17 +27,13 @@ import time
 
 import numpy as np
 
-from kneeopt import resources
 from kneeopt.leg.batch_dynamics import leg_dynamics
-from kneeopt.leg.coupling import read_coupling
-from kneeopt.leg.loads import read_loads
-from kneeopt.leg.model import load_leg
-from kneeopt.leg.motion import motion_from_arrays, read_motion
 from kneeopt.muscles import batch_so
 from kneeopt.muscles.batch_moment_arms import batch_muscle_kinematics, moment_arm_plan
-from kneeopt.muscles.moment_arms import muscle_kinematics, muscle_paths
-from kneeopt.muscles.muscle_set import read_muscle_set
+from kneeopt.muscles.moment_arms import muscle_kinematics
 from kneeopt.muscles.static_optimization import MODELS
+
+from bundled_squat import bundled_paths, squat_inputs
 
 FRAMES, REPEATS = 1000, 21
 CHAIN_GOAL_US = 10.0
@@ -45,15 +41,8 @@ CHAIN_GOAL_US = 10.0
 
 def setup(frames=FRAMES):
     """Leg, coupling, paths, the squat resampled to ``frames`` frames, and its loads."""
-    leg = load_leg(resources.leg_urdf())
-    coupling = read_coupling(resources.coupling_path("squat"))
-    paths = muscle_paths(leg, read_muscle_set(resources.muscles_path()))
-    m = read_motion(resources.data_file("squat_motion.csv"))
-    loads = read_loads(resources.data_file("squat_loads.csv"))
-    t = np.linspace(m.time[0], m.time[-1], frames)
-    motion = motion_from_arrays(t, {n: np.interp(t, m.time, m.q[:, i])
-                                    for i, n in enumerate(m.names)})
-    return leg, coupling, paths, motion.on(leg), loads
+    leg, coupling, motion, loads = squat_inputs(frames)
+    return leg, coupling, bundled_paths(leg), motion.on(leg), loads
 
 
 def interleaved(fns: dict, repeats=REPEATS) -> dict:

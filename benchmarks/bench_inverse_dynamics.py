@@ -43,7 +43,9 @@ from kneeopt.leg.coupling import read_coupling
 from kneeopt.leg.inverse_dynamics import coupled_state, generalized_forces
 from kneeopt.leg.loads import read_loads
 from kneeopt.leg.model import load_leg
-from kneeopt.leg.motion import motion_from_arrays, read_motion
+from kneeopt.leg.motion import read_motion
+
+from bundled_squat import squat_inputs
 
 FRAMES, REPEATS = 1000, 7
 RSS_FRAMES = 1_000_000
@@ -69,14 +71,8 @@ def fmt(s):
 
 
 def setup(frames=FRAMES):
-    leg = load_leg(resources.leg_urdf())
-    coupling = read_coupling(resources.coupling_path("squat"))
-    m = read_motion(resources.data_file("squat_motion.csv"))
-    loads = read_loads(resources.data_file("squat_loads.csv"))
-    t = np.linspace(m.time[0], m.time[-1], frames)
-    motion = motion_from_arrays(t, {n: np.interp(t, m.time, m.q[:, i])
-                                    for i, n in enumerate(m.names)})
-    return leg, coupling, motion, loads.wrench_at_origin(t)
+    leg, coupling, motion, loads = squat_inputs(frames)
+    return leg, coupling, motion, loads.wrench_at_origin(motion.time)
 
 
 def batched_only():

@@ -55,6 +55,8 @@ from kneeopt.muscles.moment_arms import muscle_kinematics, muscle_paths
 from kneeopt.muscles.muscle_set import read_muscle_set
 from kneeopt.opensim.osim_export import PATELLA_COORDINATE, write_opensim_export
 
+from bundled_squat import resampled
+
 RUNNER = Path(__file__).resolve().parent / "opensim_bench_runner.py"
 REPEATS = 3
 #: Frame counts of the resampled squat for the InverseDynamicsTool slope.
@@ -100,13 +102,6 @@ def opensim(job, tmp):
     if r.returncode:
         raise SystemExit(f"OpenSim run failed (is opensim installed?):\n{r.stderr[-1500:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
-
-
-def resampled(motion, frames):
-    """The squat's coordinates interpolated onto ``frames`` samples, differentiated again."""
-    t = np.linspace(motion.time[0], motion.time[-1], frames)
-    return motion_from_arrays(t, {n: np.interp(t, motion.time, motion.q[:, i])
-                                  for i, n in enumerate(motion.names)})
 
 
 def window(motion, t0, t1):

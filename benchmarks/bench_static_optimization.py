@@ -39,16 +39,14 @@ from proxsuite import proxqp
 
 from kneeopt import resources
 from kneeopt.leg.batch_dynamics import batch_generalized_forces, leg_dynamics
-from kneeopt.leg.coupling import read_coupling
 from kneeopt.leg.inverse_dynamics import inverse_dynamics, loads_wrenches
-from kneeopt.leg.loads import Loads, read_loads
-from kneeopt.leg.model import load_leg
-from kneeopt.leg.motion import motion_from_arrays, read_motion
+from kneeopt.leg.loads import Loads
 from kneeopt.muscles import batch_so
 from kneeopt.muscles import static_optimization as so
-from kneeopt.muscles.moment_arms import muscle_kinematics, muscle_paths
-from kneeopt.muscles.muscle_set import read_muscle_set
+from kneeopt.muscles.moment_arms import muscle_kinematics
 from kneeopt.muscles.physiology import capacity
+
+from bundled_squat import bundled_paths, squat_inputs
 
 FRAMES, REPEATS = 1000, 3
 RSS_FRAMES = 1_000_000
@@ -89,15 +87,9 @@ def timed(fn, repeats=REPEATS):
 
 
 def setup(frames=FRAMES):
-    leg = load_leg(resources.leg_urdf())
-    coupling = read_coupling(resources.coupling_path("squat"))
-    paths = muscle_paths(leg, read_muscle_set(resources.muscles_path()))
-    m = read_motion(resources.data_file("squat_motion.csv"))
-    loads = read_loads(resources.data_file("squat_loads.csv"))
-    t = np.linspace(m.time[0], m.time[-1], frames)
-    motion = motion_from_arrays(t, {n: np.interp(t, m.time, m.q[:, i])
-                                    for i, n in enumerate(m.names)})
-    return leg, coupling, paths, motion, loads
+    """Leg, coupling, paths, the squat resampled to ``frames`` frames, and its loads."""
+    leg, coupling, motion, loads = squat_inputs(frames)
+    return leg, coupling, bundled_paths(leg), motion, loads
 
 
 def problem(leg, coupling, paths, motion, loads, reserves=None):
