@@ -710,7 +710,7 @@ def leg_dynamics(leg) -> LegDynamics:
     pj = leg.body_joint("pelvis")
     chain = plan.ancestors[pj] - {pj}
     massless = all(jp.mass == 0.0 for jp in plan.joints if jp.id in chain)
-    return LegDynamics(plan, pj, massless, tree_plan(leg.model))
+    return LegDynamics(plan, pj, massless, tree_plan(leg.model, plan))
 
 
 def _loads_by_joint(leg, wrench, body, n):

@@ -141,17 +141,18 @@ def _tree_flags(col: dict, angular_gravity) -> dict:
     return flags
 
 
-def tree_plan(model) -> TreePlan:
+def tree_plan(model, rnea: RneaPlan | None = None) -> TreePlan:
     """Read a Pinocchio model of 1-DoF joints into a :class:`TreePlan` (build once).
 
-    The constants come from :func:`kneeopt.leg.batch_dynamics.rnea_plan`.
+    The constants come from :func:`kneeopt.leg.batch_dynamics.rnea_plan` (``rnea``: that
+    plan of ``model`` if already built).
 
     Raises
     ------
     LegModelError
         A joint that is not a one-DoF revolute or prismatic joint, as ``rnea_plan``.
     """
-    rp = rnea_plan(model)
+    rp = rnea_plan(model) if rnea is None else rnea
     col = _joint_columns(rp)
     arrays = {**col, **_tree_flags(col, rp.gravity[3:]), "gravity": rp.gravity}
     return TreePlan(nv=rp.nv, njoints=rp.njoints,
