@@ -381,7 +381,7 @@ class DaskEngine:
         for future in queue:
             idx = pending.pop(future.key)
             try:
-                rows, tables = self._outcome(future, idx, inputs, run, KilledWorker)
+                rows, tables = _outcome(future, idx, inputs, run)
             except KilledWorker:
                 if len(idx) > 1:
                     for i in idx:
@@ -394,24 +394,11 @@ class DaskEngine:
             future = submit(idx)
             pending.pop(future.key)
             try:
-                rows, tables = self._outcome(future, idx, inputs, run, KilledWorker)
+                rows, tables = _outcome(future, idx, inputs, run)
             except KilledWorker as e:
                 rows, tables = _failed_rows(idx, inputs, run, f"the sample killed every "
                                             f"worker that ran it ({_describe(e)})"), {}
             yield idx, rows, tables
-
-    @staticmethod
-    def _outcome(future, idx, inputs, run, killed):
-        """(rows, tables) of a finished chunk task; a task that raised (not a sample: those
-        are rows already) gives failed rows; ``killed`` (``KilledWorker``) propagates."""
-        try:
-            return future.result()
-        except killed:
-            raise
-        except Exception as e:              # the task itself failed (not a sample)
-            return _failed_rows(idx, inputs, run, _describe(e)), {}
-        finally:
-            future.release()
 
     def close(self):
         """Cancel this study's tasks; stop the local cluster."""
@@ -424,6 +411,21 @@ class DaskEngine:
             if self.client is not None:
                 self.client.close()
         self.client = self.cluster = None
+
+
+def _outcome(future, idx, inputs, run):
+    """(rows, tables) of a finished chunk task, its future released; a task that raised (not
+    a sample: those are rows already) gives failed rows; ``KilledWorker`` propagates."""
+    from distributed import KilledWorker
+
+    try:
+        return future.result()
+    except KilledWorker:
+        raise
+    except Exception as e:              # the task itself failed (not a sample)
+        return _failed_rows(idx, inputs, run, _describe(e)), {}
+    finally:
+        future.release()
 
 
 def _failed_rows(idx, inputs, run, error):
